@@ -1,0 +1,193 @@
+"""The embodiment-plugin contract (CONTRACT §6). Deliberately light: no simulator, web or database imports.
+
+A plugin is a distribution that registers, under the entry-point group ``egosim.embodiments``, a `Manifest`
+object in a module that imports nothing heavier than this one::
+
+    [project.entry-points."egosim.embodiments"]
+    mimo = "egosim_mimo.manifest:MANIFEST"
+
+The manifest names its runtime class as ``"package.module:Class"``; egosim imports it only when a job runs
+(`Manifest.load`). The runtime class subclasses `Embodiment`:
+
+1. ``__init__(calibration, options)`` builds the body for this infant (the pipeline has already calibrated it);
+2. ``retarget(motion, progress)`` turns canonical keypoint targets into the embodiment's joint trajectory and its
+   own keypoints (`Retargeted`);
+3. ``replay(retargeted, modalities, sink, progress)`` simulates the first-person streams into ``sink``.
+
+The pipeline (`egosim.pipeline`) does everything around it: import, cleaning, calibration, metrics, report.json,
+the keypoint topics and the MCAP file. Third-party plugins run the conformance suite with one import
+(`egosim.testing.conformance`).
+"""
+
+from __future__ import annotations
+
+import abc
+import importlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
+
+if TYPE_CHECKING:  # numpy and the calibration are only needed by type checkers here
+    import numpy as np
+
+    from egosim.calibration import BodyCalibration
+
+API_VERSION = 1
+ENTRY_POINT_GROUP = "egosim.embodiments"
+MODALITIES: tuple[str, ...] = ("proprioception", "touch", "vision", "vestibular")
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """What the service knows about a plugin without importing its simulator."""
+
+    name: str
+    version: str
+    runtime: str  # "package.module:Class", a subclass of Embodiment, imported lazily
+    display_name: str = ""
+    description: str = ""
+    modalities: tuple[str, ...] = ()
+    #: False for bodies that cannot be resized to the infant (iCub): metrics then scale by the hip-to-neck ratio.
+    resizable: bool = True
+    #: importable top-level modules the runtime needs; missing ones make the plugin's status "error"
+    requires: tuple[str, ...] = ()
+    #: documented options with their defaults (JSON-able); jobs may override them
+    default_options: Mapping[str, Any] = field(default_factory=dict)
+    api_version: int = API_VERSION
+
+    def __post_init__(self) -> None:
+        unknown = set(self.modalities) - set(MODALITIES)
+        if unknown:
+            raise ValueError(f"plugin {self.name!r}: unknown modalities {sorted(unknown)}; choose from {MODALITIES}")
+        if ":" not in self.runtime:
+            raise ValueError(f"plugin {self.name!r}: runtime must be 'package.module:Class', got {self.runtime!r}")
+
+    def load(self) -> type[Embodiment]:
+        """Import the runtime class (this is where the simulator gets imported)."""
+        module_name, _, attr = self.runtime.partition(":")
+        cls = getattr(importlib.import_module(module_name), attr)
+        if not (isinstance(cls, type) and issubclass(cls, Embodiment)):
+            raise TypeError(f"plugin {self.name!r}: {self.runtime} is not an egosim.plugin.Embodiment subclass")
+        return cls
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "version": self.version,
+            "display_name": self.display_name or self.name,
+            "description": self.description,
+            "modalities": list(self.modalities),
+            "resizable": self.resizable,
+            "api_version": self.api_version,
+            "default_options": dict(self.default_options),
+        }
+
+
+class Progress(Protocol):
+    """Progress callback: fraction in [0, 1] of the current step, optional message."""
+
+    def __call__(self, fraction: float, message: str = "") -> None: ...
+
+
+def no_progress(fraction: float, message: str = "") -> None:
+    """A `Progress` that ignores everything."""
+
+
+@dataclass
+class Motion:
+    """Retargeting targets: the cleaned canonical session."""
+
+    positions: np.ndarray  # (T, 25, 3) metres, z up, NaN = missing, BODY_25 order
+    confidence: np.ndarray  # (T, 25); treat <= min_confidence as missing
+    timestamps: np.ndarray  # (T,) seconds
+    fps: float
+    names: tuple[str, ...]
+    min_confidence: float = 0.0
+
+
+@dataclass
+class Retargeted:
+    """What `Embodiment.retarget` returns."""
+
+    #: (T, 25, 3) the embodiment's own keypoints in canonical order, world frame, metres; NaN where it has none
+    keypoints: np.ndarray
+    joint_names: list[str]
+    #: (T, J) joint coordinates (rad for hinges, m for slides) in `joint_names` order
+    joint_positions: np.ndarray
+    #: (T, 7) root pose, position xyz + quaternion wxyz, world frame; None for a fixed base
+    root_poses: np.ndarray | None = None
+    #: (T,) number of joints within the safety margin of a limit (quality flags)
+    limit_hits: np.ndarray | None = None
+    #: JSON-able summary numbers merged into report.json under "embodiment" (e.g. iterations, tracking error)
+    details: dict[str, Any] = field(default_factory=dict)
+    #: anything the plugin wants to hand from retarget to replay (not serialised)
+    state: dict[str, Any] = field(default_factory=dict)
+
+
+class StreamSink(Protocol):
+    """Where `replay` writes streams (implemented by `egosim.streams.McapSink`). Times are ns since session start.
+
+    Topics must start with a modality prefix (CONTRACT §7): /proprioception/, /touch/, /vision/, /vestibular/,
+    /keypoints/, /annotations/ or /tf.
+    """
+
+    def write_transforms(
+        self,
+        log_time_ns: int,
+        parents: Sequence[str],
+        children: Sequence[str],
+        translations: np.ndarray,  # (N, 3) metres
+        quaternions_wxyz: np.ndarray,  # (N, 4)
+    ) -> None: ...
+
+    def write_json(self, topic: str, log_time_ns: int, message: Mapping[str, Any], schema_name: str | None = None) -> None: ...
+
+    def write_image(self, topic: str, log_time_ns: int, rgb: np.ndarray, frame_id: str) -> None: ...
+
+    def write_joint_states(
+        self,
+        topic: str,
+        log_time_ns: int,
+        names: Sequence[str],
+        positions: np.ndarray,
+        velocities: np.ndarray | None = None,
+        efforts: np.ndarray | None = None,
+    ) -> None: ...
+
+
+class Embodiment(abc.ABC):
+    """Base class of every embodiment runtime. Subclasses set `manifest` and implement the two steps."""
+
+    manifest: ClassVar[Manifest]
+
+    def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
+        self.calibration = calibration
+        merged = dict(self.manifest.default_options)
+        unknown = set(options or {}) - set(merged)
+        if unknown:
+            # Imported lazily so this module stays light.
+            from egosim.errors import InputError
+
+            raise InputError(
+                f"unknown option(s) {sorted(unknown)} for embodiment {self.manifest.name!r}; "
+                f"known: {sorted(merged) or 'none'}"
+            )
+        merged.update(options or {})
+        self.options = merged
+
+    @abc.abstractmethod
+    def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:
+        """Per-frame joint trajectory and embodiment keypoints for the targets."""
+
+    @abc.abstractmethod
+    def replay(
+        self,
+        retargeted: Retargeted,
+        modalities: Sequence[str],
+        sink: StreamSink,
+        progress: Progress = no_progress,
+    ) -> dict[str, Any]:
+        """Simulate the requested modalities into `sink`; return JSON-able report details (may be empty)."""
+
+    def close(self) -> None:
+        """Release simulator resources (called by the pipeline in all cases)."""

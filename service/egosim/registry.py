@@ -1,0 +1,118 @@
+"""Embodiment-plugin discovery through entry points (group ``egosim.embodiments``).
+
+Discovery loads only each plugin's manifest module, never its simulator. A plugin that fails to load, has a
+bad manifest, misses a required module or duplicates a name is reported with status "error" and a warning;
+it never stops the service. ``EGOSIM_PLUGINS`` (comma list) is an allow-list: when set, other plugins are
+listed as disabled and cannot run.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib.metadata import EntryPoint, entry_points
+
+from egosim.errors import InputError, PluginError
+from egosim.plugin import API_VERSION, ENTRY_POINT_GROUP, Embodiment, Manifest
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    name: str
+    status: str  # "ok" | "error" | "disabled"
+    manifest: Manifest | None = None
+    error: str | None = None
+    distribution: str | None = None
+
+    @property
+    def version(self) -> str:
+        return self.manifest.version if self.manifest else "?"
+
+    def to_dict(self) -> dict[str, object]:
+        data: dict[str, object] = {
+            "name": self.name,
+            "version": self.version,
+            "status": self.status,
+            "modalities": list(self.manifest.modalities) if self.manifest else [],
+            "distribution": self.distribution,
+        }
+        if self.manifest:
+            data["display_name"] = self.manifest.display_name or self.name
+            data["description"] = self.manifest.description
+            data["resizable"] = self.manifest.resizable
+        if self.error:
+            data["error"] = self.error
+        return data
+
+
+def _allow_list() -> set[str] | None:
+    raw = os.environ.get("EGOSIM_PLUGINS", "").strip()
+    return {p.strip() for p in raw.split(",") if p.strip()} or None if raw else None
+
+
+def _inspect(ep: EntryPoint) -> PluginInfo:
+    dist = ep.dist.name if ep.dist else None
+    try:
+        manifest = ep.load()
+    except Exception as exc:  # a broken plugin is a warning, never a crash
+        return PluginInfo(ep.name, "error", error=f"cannot load manifest {ep.value}: {type(exc).__name__}: {exc}", distribution=dist)
+    if not isinstance(manifest, Manifest):
+        return PluginInfo(ep.name, "error", error=f"{ep.value} is not an egosim.plugin.Manifest", distribution=dist)
+    if manifest.name != ep.name:
+        return PluginInfo(ep.name, "error", manifest, f"manifest name {manifest.name!r} differs from entry point {ep.name!r}", dist)
+    if manifest.api_version != API_VERSION:
+        return PluginInfo(ep.name, "error", manifest, f"plugin API version {manifest.api_version}, egosim speaks {API_VERSION}", dist)
+    missing = [m for m in manifest.requires if importlib.util.find_spec(m) is None]
+    if missing:
+        return PluginInfo(ep.name, "error", manifest, f"missing required module(s): {', '.join(missing)}", dist)
+    return PluginInfo(ep.name, "ok", manifest, distribution=dist)
+
+
+@lru_cache(maxsize=1)
+def discover() -> tuple[PluginInfo, ...]:
+    """Every plugin registered in the environment, in name order (cached; see `refresh`)."""
+    allowed = _allow_list()
+    found: dict[str, PluginInfo] = {}
+    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        if ep.name in found:
+            warnings.warn(f"egosim plugin {ep.name!r} is registered twice; keeping the first", RuntimeWarning, stacklevel=2)
+            continue
+        info = _inspect(ep)
+        if allowed is not None and ep.name not in allowed:
+            info = PluginInfo(ep.name, "disabled", info.manifest, "not in EGOSIM_PLUGINS", info.distribution)
+        elif info.status == "error":
+            warnings.warn(f"egosim plugin {ep.name!r} is broken: {info.error}", RuntimeWarning, stacklevel=2)
+        found[ep.name] = info
+    return tuple(found.values())
+
+
+def refresh() -> tuple[PluginInfo, ...]:
+    discover.cache_clear()
+    return discover()
+
+
+def available() -> list[str]:
+    return [p.name for p in discover() if p.status == "ok"]
+
+
+def get(name: str) -> PluginInfo:
+    """The plugin called `name`, or an InputError naming the available ones."""
+    for info in discover():
+        if info.name == name:
+            if info.status != "ok":
+                raise InputError(f"embodiment {name!r} is unavailable ({info.error}); available: {', '.join(available()) or 'none'}")
+            return info
+    raise InputError(f"unknown embodiment {name!r}; available: {', '.join(available()) or 'none'}")
+
+
+def load(name: str) -> type[Embodiment]:
+    """Import the runtime class of plugin `name`."""
+    info = get(name)
+    assert info.manifest is not None
+    try:
+        return info.manifest.load()
+    except Exception as exc:
+        raise PluginError(f"embodiment {name!r} failed to import its runtime: {type(exc).__name__}: {exc}") from exc

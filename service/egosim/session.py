@@ -1,0 +1,242 @@
+"""The canonical keypoint session (CONTRACT §2) and its on-disk format.
+
+A 3D `Session` holds BODY_25 keypoints in metres, z up, seconds. Missing keypoints are NaN with confidence 0.
+A `Session2D` holds pixel keypoints per camera and feeds triangulation.
+
+On disk (`.npz`, "egosim session v1"): arrays `positions` (T,K,3) float64, `confidence` (T,K) float32,
+`timestamps` (T,) float64 seconds, `names` (K,) str, and `meta` (a JSON string with `fps`, `source_format`,
+`subject`, `provenance`, `notes`). See docs/formats.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from egosim.errors import InputError
+from egosim.keypoints import BODY_25
+
+FORMAT_TAG = "egosim-session-v1"
+#: Sessions longer than this are refused: a guard against huge or corrupt frame counts (~5.5 h at 100 Hz).
+MAX_FRAMES = 2_000_000
+
+
+@dataclass
+class Subject:
+    """Who was recorded. Age drives the anthropometric defaults of body calibration."""
+
+    age_months: float | None = None
+    height_m: float | None = None
+    id: str | None = None
+
+
+@dataclass
+class Session:
+    """A 3D keypoint session in canonical form."""
+
+    positions: np.ndarray  # (T, K, 3) metres, z up, NaN = missing
+    confidence: np.ndarray  # (T, K) in [0, 1]; 0 where missing
+    fps: float
+    names: tuple[str, ...] = BODY_25
+    timestamps: np.ndarray | None = None  # (T,) seconds; default i / fps
+    source_format: str = "unknown"
+    subject: Subject = field(default_factory=Subject)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.positions = np.asarray(self.positions, dtype=np.float64)
+        self.confidence = np.asarray(self.confidence, dtype=np.float32)
+        self.names = tuple(self.names)
+        validate_shapes(self.positions, self.confidence, len(self.names), dims=3)
+        if not np.isfinite(self.fps) or self.fps <= 0:
+            raise InputError(f"frame rate must be a positive number, got {self.fps!r}; pass --fps N")
+        # Missing positions never carry confidence, and zero-confidence points are treated as missing.
+        missing = ~np.isfinite(self.positions).all(axis=-1)
+        self.confidence = np.where(missing, 0.0, np.nan_to_num(self.confidence, nan=0.0)).astype(np.float32)
+        self.positions[missing] = np.nan
+        if self.timestamps is None:
+            self.timestamps = np.arange(self.n_frames, dtype=np.float64) / self.fps
+        else:
+            self.timestamps = np.asarray(self.timestamps, dtype=np.float64)
+            if self.timestamps.shape != (self.n_frames,):
+                raise InputError(f"timestamps have shape {self.timestamps.shape}, expected ({self.n_frames},)")
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def n_keypoints(self) -> int:
+        return int(self.positions.shape[1])
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def valid(self, min_confidence: float = 0.0) -> np.ndarray:
+        """(T, K) mask of keypoints present with confidence above `min_confidence`."""
+        return np.isfinite(self.positions).all(axis=-1) & (self.confidence > min_confidence)
+
+    def slice(self, start: int | None, stop: int | None) -> Session:
+        sl = slice(start, stop)
+        return Session(
+            positions=self.positions[sl].copy(),
+            confidence=self.confidence[sl].copy(),
+            fps=self.fps,
+            names=self.names,
+            timestamps=self.timestamps[sl].copy(),
+            source_format=self.source_format,
+            subject=self.subject,
+            provenance=dict(self.provenance),
+            notes=list(self.notes),
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The one-line JSON summary `egosim import` prints (CONTRACT §1)."""
+        present = [n for n, ok in zip(self.names, self.valid().any(axis=0), strict=True) if ok]
+        return {
+            "frames": self.n_frames,
+            "keypoints": len(present),
+            "fps": round(float(self.fps), 6),
+            "format": self.source_format,
+        }
+
+
+@dataclass
+class Session2D:
+    """Pixel keypoints per camera: the input of triangulation."""
+
+    pixels: np.ndarray  # (C, T, K, 2) pixels, NaN = missing
+    confidence: np.ndarray  # (C, T, K)
+    fps: float
+    camera_names: tuple[str, ...]
+    names: tuple[str, ...] = BODY_25
+    source_format: str = "unknown"
+    calibration: Any | None = None  # egosim.triangulation camera set when known
+    subject: Subject = field(default_factory=Subject)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.pixels = np.asarray(self.pixels, dtype=np.float64)
+        self.confidence = np.asarray(self.confidence, dtype=np.float32)
+        if self.pixels.ndim != 4 or self.pixels.shape[-1] != 2:
+            raise InputError(f"2D keypoints must have shape (cameras, frames, keypoints, 2), got {self.pixels.shape}")
+        if self.confidence.shape != self.pixels.shape[:3]:
+            raise InputError(f"confidence shape {self.confidence.shape} does not match keypoints {self.pixels.shape[:3]}")
+        if len(self.camera_names) != self.pixels.shape[0]:
+            raise InputError(f"{len(self.camera_names)} camera names for {self.pixels.shape[0]} cameras")
+        missing = ~np.isfinite(self.pixels).all(axis=-1)
+        self.confidence = np.where(missing, 0.0, np.nan_to_num(self.confidence, nan=0.0)).astype(np.float32)
+        self.pixels[missing] = np.nan
+
+    @property
+    def n_cameras(self) -> int:
+        return int(self.pixels.shape[0])
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.pixels.shape[1])
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "frames": self.n_frames,
+            "keypoints": int(np.isfinite(self.pixels).all(axis=-1).any(axis=(0, 1)).sum()),
+            "fps": round(float(self.fps), 6),
+            "format": self.source_format,
+            "cameras": self.n_cameras,
+            "dimensions": 2,
+        }
+
+
+def validate_shapes(positions: np.ndarray, confidence: np.ndarray, n_names: int, *, dims: int) -> None:
+    """Refuse arrays whose shapes cannot be a session, with a message that says what was expected."""
+    if positions.ndim != 3 or positions.shape[-1] != dims:
+        raise InputError(f"keypoints must have shape (frames, keypoints, {dims}), got {positions.shape}")
+    if positions.shape[1] != n_names:
+        raise InputError(f"{positions.shape[1]} keypoints in the data but {n_names} keypoint names")
+    if confidence.shape != positions.shape[:2]:
+        raise InputError(f"confidence shape {confidence.shape} does not match keypoints {positions.shape[:2]}")
+    if positions.shape[0] == 0:
+        raise InputError("the session has no frames")
+    if positions.shape[0] > MAX_FRAMES:
+        raise InputError(f"{positions.shape[0]} frames is more than the {MAX_FRAMES} egosim accepts; split the session")
+    if not np.isfinite(positions).any():
+        raise InputError("every keypoint is missing (all NaN): the file holds no usable positions")
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Content hash of a file or (sorted) folder, for provenance and idempotent uploads."""
+    digest = hashlib.sha256()
+    p = Path(path)
+    files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+    for q in files:
+        if p.is_dir():
+            digest.update(str(q.relative_to(p)).encode())
+        with open(q, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(chunk)
+    return digest.hexdigest()
+
+
+def save_session(session: Session, path: str | os.PathLike[str]) -> None:
+    """Write the canonical `.npz` session file (written to a temporary name, then renamed)."""
+    path = Path(path)
+    meta = {
+        "format": FORMAT_TAG,
+        "fps": session.fps,
+        "source_format": session.source_format,
+        "subject": session.subject.__dict__,
+        "provenance": session.provenance,
+        "notes": session.notes,
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(
+            fh,
+            positions=session.positions,
+            confidence=session.confidence,
+            timestamps=session.timestamps,
+            names=np.array(session.names),
+            meta=np.array(json.dumps(meta)),
+        )
+    os.replace(tmp, path)
+
+
+def is_canonical_file(path: str | os.PathLike[str]) -> bool:
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return "meta.npy" in zf.namelist() and "positions.npy" in zf.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def load_session(path: str | os.PathLike[str]) -> Session:
+    """Read a canonical session file written by `save_session`."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta.get("format") != FORMAT_TAG:
+                raise InputError(f"{path}: not an egosim session file (format tag {meta.get('format')!r})")
+            return Session(
+                positions=data["positions"],
+                confidence=data["confidence"],
+                timestamps=data["timestamps"],
+                fps=float(meta["fps"]),
+                names=tuple(str(n) for n in data["names"]),
+                source_format=meta.get("source_format", "egosim"),
+                subject=Subject(**meta.get("subject", {})),
+                provenance=meta.get("provenance", {}),
+                notes=meta.get("notes", []),
+            )
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the egosim session file ({exc}); re-create it with egosim import") from exc
