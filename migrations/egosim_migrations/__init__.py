@@ -1,0 +1,1 @@
+"""Alembic migrations of the egosim service database (script_location ``egosim_migrations:``)."""

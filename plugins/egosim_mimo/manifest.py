@@ -1,0 +1,37 @@
+"""The `mimo` plugin's manifest: light (imports only egosim.plugin), so the service can list it cheaply."""
+
+from __future__ import annotations
+
+from egosim.plugin import Manifest
+
+MANIFEST = Manifest(
+    name="mimo",
+    version="0.1.0",
+    runtime="egosim_mimo.runtime:MimoEmbodiment",
+    display_name="MIMo-like infant (MuJoCo)",
+    description=(
+        "A MIMo-like infant built from primitives and resized to the recorded infant (46 DoF + free root); "
+        "sub-millimetre position IK and proprioception, vestibular, touch and binocular vision replay."
+    ),
+    modalities=("proprioception", "touch", "vision", "vestibular"),
+    resizable=True,
+    requires=("mujoco", "numpy", "scipy"),
+    default_options={
+        # IK
+        "smoothing_hz": 6.0,  # zero-phase low-pass of the targets before IK (0 = off)
+        "max_iterations": 30,
+        "tolerance_mm": 0.005,  # stop when no keypoint moves more than this in one iteration
+        "posture_weight": 1e-5,  # pull towards the relaxed pose (only matters for unobserved joints)
+        "smoothness_weight": 1e-5,  # pull towards the previous frame's solution
+        # replay
+        "vision_width": 64,
+        "vision_height": 64,
+        "vision_fov_deg": 60.0,
+        "vision_every": 1,  # render every n-th frame (vision dominates replay time without a GPU)
+        "fixate": "none",  # "none", "left_hand", "right_hand" or "hands": where the eyes look
+        "touch_scale": 1.0,  # multiplies MIMo's sensor spacings (2 = a quarter of the sensors)
+        "self_touch_only": False,  # ignore contacts with the floor
+        "floor": True,  # add a floor plane at floor_height (None = estimated from the motion)
+        "floor_height": None,
+    },
+)

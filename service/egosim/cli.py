@@ -1,0 +1,232 @@
+"""The `egosim` command line (CONTRACT §1).
+
+Exit codes: 0 success; 2 bad input or usage (one line on stderr, no traceback); 1 internal error.
+Each command prints its result as one line of JSON on stdout's last line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from egosim.errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"egosim: {message} (see `{self.prog} --help`)\n")
+
+
+def _progress_printer(enabled: bool):
+    """A progress callback that draws one updating line on a TTY's stderr."""
+    if not enabled:
+        return lambda fraction, message="": None
+
+    def show(fraction: float, message: str = "") -> None:
+        width = 30
+        done = int(max(0.0, min(1.0, fraction)) * width)
+        sys.stderr.write(f"\r[{'#' * done}{'.' * (width - done)}] {fraction * 100:5.1f}% {message[:40]:<40}")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _print_json(data: Any) -> None:
+    print(json.dumps(data, separators=(", ", ": "), allow_nan=False))
+
+
+def _parse_options(pairs: Sequence[str] | None) -> dict[str, Any]:
+    options: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key:
+            raise InputError(f"--option {pair!r} must look like key=value (value may be JSON, e.g. touch_spacing=0.01)")
+        try:
+            options[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            options[key] = raw
+    return options
+
+
+def _import_options(args: argparse.Namespace) -> dict[str, Any]:
+    names = ("skeleton", "marker_map", "up_axis", "units", "person")
+    return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+
+
+def _read(args: argparse.Namespace):
+    from egosim.io import read_input
+
+    return read_input(args.input, format=args.format, fps=args.fps, age_months=args.age_months, **_import_options(args))
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    from egosim.io import write_output
+
+    session = _read(args)
+    write_output(session, args.output)
+    _print_json(session.summary())
+    return 0
+
+
+def cmd_triangulate(args: argparse.Namespace) -> int:
+    from egosim.io import write_output
+    from egosim.triangulation import triangulate_views
+
+    if len(args.views) < 2:
+        raise InputError("triangulation needs at least 2 camera views; pass one 2D keypoint folder per camera")
+    session, report = triangulate_views(
+        args.calibration,
+        list(args.views),
+        fps=args.fps,
+        min_confidence=args.min_confidence,
+        max_reprojection_px=args.max_reprojection_px,
+        up_axis=args.up_axis,
+    )
+    write_output(session, args.output)
+    if args.report:
+        report.write(args.report)
+    _print_json(report.summary())
+    return 0
+
+
+def cmd_retarget(args: argparse.Namespace) -> int:
+    from egosim.cleaning import CleaningOptions
+    from egosim.pipeline import parse_frames, run_retarget, top_level
+
+    session = _read(args)
+    modalities = [m.strip() for m in args.modalities.split(",") if m.strip()] if args.modalities else None
+    report = run_retarget(
+        session,
+        args.embodiment,
+        args.out,
+        modalities=modalities,
+        frames=parse_frames(args.frames),
+        options=_parse_options(args.option),
+        age_months=args.age_months,
+        cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
+        progress=_progress_printer(sys.stderr.isatty() and not args.json),
+    )
+    _print_json(top_level(report))
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from egosim.calibration import calibrate
+    from egosim.cleaning import clean
+
+    session = _read(args)
+    cleaned, _ = clean(session)
+    _print_json(calibrate(cleaned, args.age_months).to_dict())
+    return 0
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    import warnings
+
+    from egosim import registry
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # broken plugins are shown in the table, not as warnings
+        plugins = registry.discover()
+    rows = [p.to_dict() for p in plugins]
+    if args.json:
+        _print_json(rows)
+        return 0
+    print(f"{'name':<12} {'version':<10} {'status':<9} {'modalities':<42} error")
+    for r in rows:
+        print(f"{r['name']:<12} {r['version']:<10} {r['status']:<9} {','.join(r['modalities']):<42} {r.get('error', '')}")
+    return 0
+
+
+def _add_input_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", help="keypoint file or folder (format auto-detected)")
+    p.add_argument("--format", help="force the input format (see docs/formats.md)")
+    p.add_argument("--fps", type=float, help="frame rate when the file has none")
+    p.add_argument("--age-months", type=float, dest="age_months", help="infant age in months (0-24)")
+    p.add_argument("--skeleton", help="2D/3D layout of array inputs, e.g. coco17, halpe26, mediapipe33")
+    p.add_argument("--marker-map", dest="marker_map", help="JSON file mapping marker names to BODY_25 names")
+    p.add_argument("--up-axis", dest="up_axis", choices=["x", "y", "z", "-x", "-y", "-z"], help="vertical axis of the input")
+    p.add_argument("--units", choices=["mm", "cm", "m"], help="length unit when the file does not say")
+    p.add_argument("--person", type=int, help="which detected person to track (index in the first frame)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from egosim import __version__
+
+    parser = _Parser(prog="egosim", description="Infant keypoints → humanoid embodiments → first-person streams.")
+    parser.add_argument("--version", action="version", version=f"egosim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("import", help="read any supported input, write the canonical session (or .trc)")
+    _add_input_arguments(p)
+    p.add_argument("-o", "--output", required=True, help="output file: .trc writes TRC, else the canonical .npz")
+    p.set_defaults(func=cmd_import)
+
+    p = sub.add_parser("triangulate", help="2D keypoints per camera + calibration → 3D session")
+    p.add_argument("--calibration", required=True, help="Pose2Sim/Anipose TOML or egosim JSON calibration")
+    p.add_argument("views", nargs="+", help="one 2D keypoint input per camera (e.g. OpenPose JSON folders)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--fps", type=float)
+    p.add_argument("--min-confidence", type=float, default=0.3, dest="min_confidence")
+    p.add_argument("--max-reprojection-px", type=float, default=15.0, dest="max_reprojection_px")
+    p.add_argument("--up-axis", dest="up_axis", choices=["x", "y", "z", "-x", "-y", "-z"])
+    p.add_argument("--report", help="also write per-keypoint and per-frame reprojection errors (JSON)")
+    p.set_defaults(func=cmd_triangulate)
+
+    p = sub.add_parser("retarget", help="calibrate, retarget, replay; write report.json and streams.mcap")
+    _add_input_arguments(p)
+    p.add_argument("--embodiment", required=True, help="plugin name (see `egosim plugins`)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--modalities", help="comma list of proprioception,touch,vision,vestibular")
+    p.add_argument("--frames", help="A:B frame range")
+    p.add_argument("--option", action="append", metavar="KEY=VALUE", help="embodiment option (repeatable)")
+    p.add_argument("--cutoff-hz", type=float, dest="cutoff_hz", help="zero-phase low-pass cut-off before retargeting")
+    p.add_argument("--json", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_retarget)
+
+    p = sub.add_parser("calibrate", help="print the body calibration estimated from a session")
+    _add_input_arguments(p)
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("plugins", help="list embodiment plugins and their status")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plugins)
+
+    try:
+        from egosim.server_cli import add_commands
+    except ImportError:  # the service is optional for the offline commands
+        pass
+    else:
+        add_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"egosim: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("egosim: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # internal error: one line unless debugging
+        if os.environ.get("EGOSIM_DEBUG"):
+            traceback.print_exc()
+        print(f"egosim: internal error: {type(exc).__name__}: {exc} (set EGOSIM_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""The service's tables (SQLAlchemy 2). The `jobs` table is the source of truth for every job's state.
+
+Times are naive UTC (`utcnow`) so SQLite and PostgreSQL compare them the same way. Ids are 32-char hex
+strings made here, never taken from clients. Reports and annotations are rows, so they can be queried.
+"""
+
+from __future__ import annotations
+
+import uuid
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import JSON, BigInteger, DateTime, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+FINISHED_STATUSES = ("succeeded", "failed", "cancelled")
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def new_id() -> str:
+    return uuid.uuid4().hex
+
+
+class Base(DeclarativeBase):
+    type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
+
+
+class Lab(Base):
+    __tablename__ = "labs"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class ApiKey(Base):
+    __tablename__ = "api_keys"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    #: the first characters of the key, shown in listings so people can tell keys apart
+    prefix: Mapped[str] = mapped_column(String(32))
+    #: sha256 of the whole key; keys are 256-bit random, so a fast hash is enough (no password stretching)
+    key_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    last_used_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+
+    lab: Mapped[Lab] = relationship()
+
+
+class SessionRecord(Base):
+    """An uploaded keypoint session, imported and stored in the canonical format."""
+
+    __tablename__ = "sessions"
+    __table_args__ = (UniqueConstraint("lab_id", "upload_key", name="uq_sessions_lab_upload"),)
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(300), default="")
+    #: sha256 of the uploaded bytes
+    content_sha256: Mapped[str] = mapped_column(String(64))
+    #: sha256 of content + import parameters: the same upload twice gives the same session
+    upload_key: Mapped[str] = mapped_column(String(64))
+    format: Mapped[str] = mapped_column(String(64))
+    frames: Mapped[int] = mapped_column(Integer)
+    keypoints: Mapped[int] = mapped_column(Integer)
+    fps: Mapped[float] = mapped_column(Float)
+    age_months: Mapped[float | None] = mapped_column(Float, nullable=True)
+    size_bytes: Mapped[int] = mapped_column(BigInteger)
+    storage_key: Mapped[str] = mapped_column(String(200))
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+    __table_args__ = (Index("ix_jobs_lab_status", "lab_id", "status"), Index("ix_jobs_status_heartbeat", "status", "heartbeat_at"))
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    session_id: Mapped[str] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
+    embodiment: Mapped[str] = mapped_column(String(100))
+    modalities: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    frame_start: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    frame_stop: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    message: Mapped[str] = mapped_column(Text, default="")
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: starts so far; also the fencing token: only the run holding the current attempt may finish the job
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    max_attempts: Mapped[int] = mapped_column(Integer, default=3)
+    worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    #: wall time of the last attempt, seconds
+    duration_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    report: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+
+
+class Report(Base):
+    """The top-level numbers of a job's report.json, one row per succeeded job (query across jobs)."""
+
+    __tablename__ = "reports"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    embodiment: Mapped[str] = mapped_column(String(100), index=True)
+    plugin_version: Mapped[str] = mapped_column(String(50), default="")
+    frames: Mapped[int] = mapped_column(Integer, default=0)
+    mae_position_mm: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mae_orientation_deg: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mae_velocity_deg_per_step: Mapped[float | None] = mapped_column(Float, nullable=True)
+    position_scale: Mapped[float | None] = mapped_column(Float, nullable=True)
+    retarget_seconds: Mapped[float | None] = mapped_column(Float, nullable=True)
+    frames_per_second: Mapped[float | None] = mapped_column(Float, nullable=True)
+    flagged_frames: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class KeypointError(Base):
+    """Per-keypoint position error of a job (report.json's per_keypoint_mae_mm as rows)."""
+
+    __tablename__ = "keypoint_errors"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    keypoint: Mapped[str] = mapped_column(String(64), primary_key=True)
+    mae_mm: Mapped[float | None] = mapped_column(Float, nullable=True)
+
+
+class Annotation(Base):
+    """An annotation result of a job (e.g. a flagged frame range, a touch event), as reported by the pipeline."""
+
+    __tablename__ = "annotations"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(64))
+    label: Mapped[str] = mapped_column(String(200), default="")
+    start_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    end_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+class Artifact(Base):
+    """A file a succeeded job produced; written only after the job's files were renamed into place."""
+
+    __tablename__ = "artifacts"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), primary_key=True)
+    size: Mapped[int] = mapped_column(BigInteger)
+    media_type: Mapped[str] = mapped_column(String(100))
+    sha256: Mapped[str] = mapped_column(String(64))

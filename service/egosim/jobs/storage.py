@@ -1,0 +1,168 @@
+"""Artifact storage: a small interface and the local-filesystem implementation (the default).
+
+Keys are built here from server-made ids and fixed file names, never from anything a client sends. A job writes
+into a private workspace and `commit_job` moves the whole folder into place with one rename, so readers see
+either no artifacts or all of them, and a retried job (acks_late redelivery) can simply start again.
+"""
+
+from __future__ import annotations
+
+import abc
+import os
+import re
+import shutil
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+_SAFE_ID = re.compile(r"^[0-9a-f]{32}$")
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,199}$")
+
+MEDIA_TYPES = {
+    ".mcap": "application/x-mcap",
+    ".json": "application/json",
+    ".npz": "application/octet-stream",
+    ".csv": "text/csv",
+    ".txt": "text/plain",
+    ".rrd": "application/octet-stream",
+}
+
+
+def media_type(name: str) -> str:
+    return MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+
+
+def _check_id(value: str) -> str:
+    if not _SAFE_ID.match(value):
+        raise ValueError(f"not a storage id: {value!r}")
+    return value
+
+
+def _check_name(value: str) -> str:
+    if not _SAFE_NAME.match(value) or ".." in value:
+        raise ValueError(f"not a safe artifact name: {value!r}")
+    return value
+
+
+class Storage(abc.ABC):
+    """Where uploaded sessions and job artifacts live."""
+
+    @abc.abstractmethod
+    def put_session(self, session_id: str, source: Path) -> str:
+        """Move the canonical session file `source` into storage; returns its key."""
+
+    @abc.abstractmethod
+    def session_path(self, key: str) -> Path:
+        """A local path to read the stored session from."""
+
+    @abc.abstractmethod
+    def delete_session(self, key: str) -> None: ...
+
+    @abc.abstractmethod
+    def job_workspace(self, job_id: str) -> Path:
+        """A fresh empty folder private to one attempt of a job."""
+
+    @abc.abstractmethod
+    def commit_job(self, job_id: str, workspace: Path) -> None:
+        """Publish a finished workspace as the job's artifacts, atomically."""
+
+    @abc.abstractmethod
+    def discard(self, workspace: Path) -> None: ...
+
+    @abc.abstractmethod
+    def list_artifacts(self, job_id: str) -> list[tuple[str, int]]:
+        """(name, size) of every committed artifact of a job."""
+
+    @abc.abstractmethod
+    def open_artifact(self, job_id: str, name: str) -> BinaryIO: ...
+
+    @abc.abstractmethod
+    def delete_job(self, job_id: str) -> None: ...
+
+    @abc.abstractmethod
+    def check(self) -> None:
+        """Raise OSError if the storage cannot be written (readiness)."""
+
+
+class LocalStorage(Storage):
+    """Files under one root folder: ``sessions/<id>.npz``, ``jobs/<id>/<name>``, ``work/<id>.<attempt-uuid>/``."""
+
+    def __init__(self, root: str | os.PathLike[str]) -> None:
+        self.root = Path(root).resolve()
+        for sub in ("sessions", "jobs", "work", "uploads"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+
+    # Uploads are spooled here (same file system, so the final move is a rename).
+    @property
+    def upload_dir(self) -> Path:
+        return self.root / "uploads"
+
+    def put_session(self, session_id: str, source: Path) -> str:
+        key = f"sessions/{_check_id(session_id)}.npz"
+        os.replace(source, self.root / key)
+        return key
+
+    def session_path(self, key: str) -> Path:
+        path = (self.root / key).resolve()
+        if path.parent != self.root / "sessions":
+            raise ValueError(f"not a session key: {key!r}")
+        return path
+
+    def delete_session(self, key: str) -> None:
+        self.session_path(key).unlink(missing_ok=True)
+
+    def _job_dir(self, job_id: str) -> Path:
+        return self.root / "jobs" / _check_id(job_id)
+
+    def job_workspace(self, job_id: str) -> Path:
+        path = self.root / "work" / f"{_check_id(job_id)}.{uuid.uuid4().hex}"
+        path.mkdir(parents=True)
+        return path
+
+    def commit_job(self, job_id: str, workspace: Path) -> None:
+        final = self._job_dir(job_id)
+        if final.exists():
+            # Left by an earlier attempt that renamed but died before recording success: this attempt wins.
+            stale = self.root / "work" / f"{job_id}.old.{uuid.uuid4().hex}"
+            os.replace(final, stale)
+            shutil.rmtree(stale, ignore_errors=True)
+        os.replace(workspace, final)
+
+    def discard(self, workspace: Path) -> None:
+        shutil.rmtree(workspace, ignore_errors=True)
+
+    def discard_workspaces(self, job_id: str) -> None:
+        for path in (self.root / "work").glob(f"{_check_id(job_id)}.*"):
+            shutil.rmtree(path, ignore_errors=True)
+
+    def _artifacts(self, job_id: str) -> Iterator[Path]:
+        folder = self._job_dir(job_id)
+        if folder.is_dir():
+            yield from sorted(p for p in folder.iterdir() if p.is_file() and _SAFE_NAME.match(p.name))
+
+    def list_artifacts(self, job_id: str) -> list[tuple[str, int]]:
+        return [(p.name, p.stat().st_size) for p in self._artifacts(job_id)]
+
+    def artifact_path(self, job_id: str, name: str) -> Path:
+        return self._job_dir(job_id) / _check_name(name)
+
+    def open_artifact(self, job_id: str, name: str) -> BinaryIO:
+        return open(self.artifact_path(job_id, name), "rb")
+
+    def delete_job(self, job_id: str) -> None:
+        folder = self._job_dir(job_id)
+        if folder.exists():
+            trash = self.root / "work" / f"{job_id}.deleted.{uuid.uuid4().hex}"
+            os.replace(folder, trash)
+            shutil.rmtree(trash, ignore_errors=True)
+        self.discard_workspaces(job_id)
+
+    def check(self) -> None:
+        probe = self.root / "work" / f".probe-{uuid.uuid4().hex}"
+        probe.write_bytes(b"ok")
+        probe.unlink()
+
+
+def make_storage(root: str | os.PathLike[str]) -> LocalStorage:
+    return LocalStorage(root)

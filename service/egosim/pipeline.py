@@ -1,0 +1,209 @@
+"""One retargeting job, in the project's one direction of flow:
+
+session → clean → calibrate → retarget (plugin) → metrics → replay (plugin) → streams.mcap + report.json.
+
+Used identically by the CLI (`egosim retarget`), the in-process worker and Celery tasks. Outputs are written
+under temporary names and renamed into place, so a crash never leaves a half-written artifact visible.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import egosim
+from egosim import registry
+from egosim.calibration import calibrate
+from egosim.cleaning import CleaningOptions, clean
+from egosim.errors import InputError
+from egosim.metrics import evaluate
+from egosim.plugin import MODALITIES, Motion, Retargeted
+from egosim.session import Session, Session2D
+from egosim.streams import McapSink
+
+ProgressFn = Callable[[float, str], None]
+
+#: A frame is flagged when its error exceeds this many times the session's median frame error ...
+FLAG_ERROR_RATIO = 3.0
+#: ... and is at least this large (mm), so near-perfect sessions are not flagged for noise.
+FLAG_ERROR_FLOOR_MM = 10.0
+#: Keypoints with confidence at or below this are ignored by the metrics (gap-filled samples sit below it).
+METRIC_MIN_CONFIDENCE = 0.1
+
+
+def _quiet(fraction: float, message: str = "") -> None:
+    pass
+
+
+def parse_frames(spec: str | None) -> tuple[int | None, int | None] | None:
+    """'A:B' (Python slice semantics, either side optional) → (A, B)."""
+    if not spec:
+        return None
+    try:
+        a, _, b = spec.partition(":")
+        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
+    except ValueError:
+        raise InputError(f"--frames {spec!r} is not A:B with integers (e.g. 0:300)") from None
+
+
+def resolve_modalities(requested: Sequence[str] | None, available: Sequence[str]) -> list[str]:
+    if requested is None:
+        return list(available)
+    unknown = [m for m in requested if m not in MODALITIES]
+    if unknown:
+        raise InputError(f"unknown modality {unknown[0]!r}; choose from {','.join(MODALITIES)}")
+    missing = [m for m in requested if m not in available]
+    if missing:
+        raise InputError(f"this embodiment has no {missing[0]!r} stream; it offers {','.join(available)}")
+    return list(dict.fromkeys(requested))
+
+
+def _flagged_frames(per_frame_mm: np.ndarray, limit_hits: np.ndarray | None) -> dict[str, int]:
+    finite = per_frame_mm[np.isfinite(per_frame_mm)]
+    threshold = max(FLAG_ERROR_FLOOR_MM, FLAG_ERROR_RATIO * float(np.median(finite))) if finite.size else math.inf
+    error_flags = np.nan_to_num(per_frame_mm, nan=0.0) > threshold
+    limit_flags = (np.asarray(limit_hits) > 0) if limit_hits is not None else np.zeros_like(error_flags)
+    return {
+        "flagged_frames": int((error_flags | limit_flags).sum()),
+        "high_error_frames": int(error_flags.sum()),
+        "joint_limit_frames": int(limit_flags.sum()),
+        "error_threshold_mm": round(threshold, 3) if math.isfinite(threshold) else None,
+    }
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN/inf become null and numpy scalars plain numbers, so report.json is strict JSON."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    return value
+
+
+def top_level(report: Mapping[str, Any]) -> dict[str, Any]:
+    """The numbers the CLI prints on its last line."""
+    keys = ("embodiment", "frames", "mae_position_mm", "mae_orientation_deg", "mae_velocity_deg_per_step",
+            "position_scale", "retarget_seconds", "frames_per_second")
+    return {k: report[k] for k in keys if k in report}
+
+
+def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted) -> None:
+    for t, ts in enumerate(session.timestamps):
+        t_ns = int(round(float(ts - session.timestamps[0]) * 1e9))
+        sink.write_points("/keypoints/input", t_ns, session.names, session.positions[t])
+        sink.write_points("/keypoints/retargeted", t_ns, session.names, retargeted.keypoints[t])
+
+
+def run_retarget(
+    session: Session | Session2D,
+    embodiment: str,
+    out_dir: str | os.PathLike[str],
+    *,
+    modalities: Sequence[str] | None = None,
+    frames: tuple[int | None, int | None] | None = None,
+    options: Mapping[str, Any] | None = None,
+    age_months: float | None = None,
+    cleaning: CleaningOptions | None = None,
+    progress: ProgressFn = _quiet,
+) -> dict[str, Any]:
+    """Run one job and return its report (also written to `out_dir/report.json`)."""
+    if isinstance(session, Session2D):
+        raise InputError(
+            "retarget needs 3D keypoints but this is a 2D session; triangulate it first "
+            "(egosim triangulate --calibration CAL VIEW VIEW ...), which needs a calibration for ≥ 2 cameras"
+        )
+    info = registry.get(embodiment)
+    manifest = info.manifest
+    assert manifest is not None
+    chosen = resolve_modalities(modalities, manifest.modalities)
+    if frames is not None:
+        session = session.slice(*frames)
+        if session.n_frames == 0:
+            raise InputError(f"--frames {frames[0]}:{frames[1]} selects no frames of this session")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    progress(0.0, "cleaning")
+    cleaned, cleaning_report = clean(session, cleaning)
+    calibration = calibrate(cleaned, age_months, min_confidence=METRIC_MIN_CONFIDENCE)
+    runtime = registry.load(embodiment)
+    body = runtime(calibration, options)
+    try:
+        motion = Motion(
+            positions=cleaned.positions,
+            confidence=cleaned.confidence,
+            timestamps=cleaned.timestamps - cleaned.timestamps[0],
+            fps=cleaned.fps,
+            names=cleaned.names,
+            min_confidence=0.0,
+        )
+        progress(0.05, "retargeting")
+        started = time.perf_counter()
+        retargeted = body.retarget(motion, lambda f, m="": progress(0.05 + 0.45 * f, m or "retargeting"))
+        retarget_seconds = time.perf_counter() - started
+        expected = (session.n_frames, session.n_keypoints, 3)
+        if retargeted.keypoints.shape != expected:
+            raise RuntimeError(f"plugin {embodiment!r} returned keypoints of shape {retargeted.keypoints.shape}, expected {expected}")
+
+        accuracy = evaluate(
+            session.positions,
+            retargeted.keypoints,
+            reference_confidence=session.confidence,
+            min_confidence=METRIC_MIN_CONFIDENCE,
+            scale_to_reference=not manifest.resizable,
+        )
+        metadata = {
+            "plugin": manifest.name,
+            "plugin_version": manifest.version,
+            "egosim_version": egosim.__version__,
+            "options": dict(body.options),
+            "modalities": chosen,
+            "source_format": session.source_format,
+        }
+        tmp_mcap = out / ".streams.mcap.tmp"
+        progress(0.5, "replaying")
+        with McapSink(tmp_mcap, metadata) as sink:
+            _write_keypoints(sink, session, retargeted)
+            replay_details = body.replay(retargeted, chosen, sink, lambda f, m="": progress(0.5 + 0.45 * f, m or "replaying"))
+            counts = dict(sink.counts)
+    finally:
+        body.close()
+
+    report: dict[str, Any] = {
+        "embodiment": manifest.name,
+        "plugin_version": manifest.version,
+        "egosim_version": egosim.__version__,
+        "frames": session.n_frames,
+        **accuracy.top_level(),
+        "retarget_seconds": retarget_seconds,
+        "frames_per_second": session.n_frames / retarget_seconds if retarget_seconds > 0 else None,
+        "streams": counts,
+        "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
+        "modalities": chosen,
+        "fps": session.fps,
+        "source_format": session.source_format,
+        "cleaning": cleaning_report.to_dict(),
+        "calibration": calibration.to_dict(),
+        "embodiment_details": {**retargeted.details, **(replay_details or {})},
+        "options": dict(body.options),
+    }
+    report = _json_safe(report)
+    tmp_report = out / ".report.json.tmp"
+    tmp_report.write_text(json.dumps(report, indent=2, allow_nan=False))
+    os.replace(tmp_mcap, out / "streams.mcap")
+    os.replace(tmp_report, out / "report.json")
+    progress(1.0, "done")
+    return report

@@ -1,0 +1,197 @@
+"""The embodiment-plugin conformance suite, shipped as a pytest plugin (entry point ``pytest11``).
+
+Every embodiment, built-in or third-party, runs it with one import::
+
+    from egosim.testing.conformance import EmbodimentConformance
+
+    class TestMyRobot(EmbodimentConformance):
+        plugin_name = "myrobot"
+
+It checks the contract of CONTRACT §3, §6 and §7 through the real pipeline: a light manifest, lazy runtime
+import, retargeting shapes and determinism, missing keypoints, option validation, and a real `streams.mcap`
+read back with the `mcap` library.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+
+#: Modules a manifest must not import: the API lists plugins without loading simulators or services.
+HEAVY_MODULES = ("mujoco", "pybullet", "pinocchio", "fastapi", "sqlalchemy", "celery", "torch")
+
+REPORT_KEYS = (
+    "embodiment", "plugin_version", "frames", "keypoints_used", "mae_position_mm", "mae_orientation_deg",
+    "mae_velocity_deg_per_step", "per_keypoint_mae_mm", "position_scale", "retarget_seconds",
+    "frames_per_second", "streams", "quality",
+)  # fmt: skip
+MODALITY_PREFIX = {
+    "proprioception": "/proprioception/",
+    "touch": "/touch/",
+    "vision": "/vision/",
+    "vestibular": "/vestibular/",
+}
+
+
+def conformance_session(n_frames: int = 24, age_months: float = 9.0):
+    """The motion every plugin is checked on: a supine infant waving its limbs, with a few gaps."""
+    from egosim.calibration import BodyCalibration
+    from egosim.testing.motions import supine_motion
+
+    session = supine_motion(BodyCalibration.for_age(age_months), n_frames=n_frames, fps=30.0, seed=7)
+    session.positions[3:5, 4] = np.nan  # RWrist dropped for two frames
+    session.confidence[3:5, 4] = 0.0
+    session.positions[:, 20] = np.nan  # LSmallToe never seen
+    session.confidence[:, 20] = 0.0
+    return session
+
+
+class EmbodimentConformance:
+    """Subclass with `plugin_name` set; override `frames`, `options`, `modalities`, `max_position_mae_mm`."""
+
+    plugin_name: ClassVar[str] = ""
+    frames: ClassVar[int] = 24
+    options: ClassVar[dict[str, Any]] = {}
+    modalities: ClassVar[list[str] | None] = None  # None: everything the plugin offers
+    #: a plugin that follows the targets at all stays well inside this (scaled for non-resizable bodies)
+    max_position_mae_mm: ClassVar[float] = 60.0
+
+    # -- fixtures ---------------------------------------------------------------------------------------
+    @pytest.fixture(scope="class")
+    def info(self):
+        from egosim import registry
+
+        if not self.plugin_name:
+            pytest.fail("set plugin_name on your EmbodimentConformance subclass")
+        registry.refresh()
+        return registry.get(self.plugin_name)
+
+    @pytest.fixture(scope="class")
+    def session(self):
+        return conformance_session(self.frames)
+
+    @pytest.fixture(scope="class")
+    def job(self, info, session, tmp_path_factory):
+        from egosim.pipeline import run_retarget
+
+        out = tmp_path_factory.mktemp(f"conformance-{self.plugin_name}")
+        report = run_retarget(session, self.plugin_name, out, modalities=self.modalities, options=self.options)
+        return report, out
+
+    @pytest.fixture(scope="class")
+    def retargeted(self, info, session):
+        from egosim.calibration import calibrate
+        from egosim.plugin import Motion
+
+        def run():
+            body = info.manifest.load()(calibrate(session), self.options)
+            try:
+                motion = Motion(session.positions, session.confidence, session.timestamps, session.fps, session.names)
+                return body.retarget(motion)
+            finally:
+                body.close()
+
+        return run(), run()
+
+    # -- manifest ---------------------------------------------------------------------------------------
+    def test_manifest_fields(self, info):
+        from egosim.plugin import MODALITIES
+
+        m = info.manifest
+        assert m.name == self.plugin_name
+        assert isinstance(m.version, str) and m.version
+        assert set(m.modalities) <= set(MODALITIES)
+        json.dumps(m.to_dict())  # JSON-able, as the API lists it
+
+    def test_manifest_import_is_light(self, info):
+        module = info.manifest.__class__.__module__  # egosim.plugin
+        from importlib.metadata import entry_points
+
+        ep = next(e for e in entry_points(group="egosim.embodiments") if e.name == self.plugin_name)
+        code = (
+            "import sys, importlib; importlib.import_module(%r); "
+            "print(','.join(m for m in %r if m in sys.modules))" % (ep.module, HEAVY_MODULES)
+        )
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.strip() == "", f"manifest module {ep.module} imports {out.stdout.strip()} ({module})"
+
+    def test_runtime_is_an_embodiment(self, info):
+        from egosim.plugin import Embodiment
+
+        cls = info.manifest.load()
+        assert issubclass(cls, Embodiment)
+        assert cls.manifest.name == self.plugin_name
+
+    def test_unknown_option_is_refused(self, info, session):
+        from egosim.calibration import calibrate
+        from egosim.errors import InputError
+
+        with pytest.raises(InputError):
+            info.manifest.load()(calibrate(session), {"surely_not_an_option": 1})
+
+    # -- retargeting ------------------------------------------------------------------------------------
+    def test_retarget_shapes_and_values(self, retargeted, session):
+        r, _ = retargeted
+        T = session.n_frames
+        assert r.keypoints.shape == (T, session.n_keypoints, 3)
+        assert np.isfinite(r.keypoints[:, [0, 1, 2, 3, 4, 5, 6, 7, 8]]).all(), "core keypoints must be present"
+        assert r.joint_positions.shape == (T, len(r.joint_names))
+        assert np.isfinite(r.joint_positions).all()
+        if r.root_poses is not None:
+            assert r.root_poses.shape == (T, 7)
+            np.testing.assert_allclose(np.linalg.norm(r.root_poses[:, 3:], axis=1), 1.0, atol=1e-6)
+        if r.limit_hits is not None:
+            assert np.asarray(r.limit_hits).shape == (T,)
+        json.dumps(r.details)
+
+    def test_retarget_is_deterministic(self, retargeted):
+        a, b = retargeted
+        np.testing.assert_allclose(a.joint_positions, b.joint_positions, atol=1e-9)
+        np.testing.assert_allclose(a.keypoints, b.keypoints, atol=1e-9, equal_nan=True)
+
+    # -- the whole job ----------------------------------------------------------------------------------
+    def test_report_has_contract_keys(self, job, session):
+        report, out = job
+        missing = [k for k in REPORT_KEYS if k not in report]
+        assert not missing, f"report.json lacks {missing}"
+        assert report["embodiment"] == self.plugin_name
+        assert report["frames"] == session.n_frames
+        assert json.loads((out / "report.json").read_text()) == report
+        assert "flagged_frames" in report["quality"]
+        assert report["mae_position_mm"] < self.max_position_mae_mm, report["per_keypoint_mae_mm"]
+
+    def test_mcap_reads_back_with_contract_topics(self, job, info):
+        from mcap.reader import make_reader
+
+        report, out = job
+        counts: dict[str, int] = {}
+        schemas: dict[str, str] = {}
+        with open(out / "streams.mcap", "rb") as fh:
+            reader = make_reader(fh)
+            metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+            for schema, channel, message in reader.iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                schemas[channel.topic] = schema.name if schema else ""
+                assert message.log_time >= 0
+        assert counts == report["streams"]
+        assert metadata["egosim"]["plugin"] == self.plugin_name
+        assert counts.get("/keypoints/input") == report["frames"]
+        assert counts.get("/keypoints/retargeted") == report["frames"]
+        assert any(s == "foxglove.FrameTransforms" for s in schemas.values()), "body poses must be /tf transforms"
+        for modality in self.modalities if self.modalities is not None else info.manifest.modalities:
+            prefix = MODALITY_PREFIX[modality]
+            assert any(t.startswith(prefix) and n > 0 for t, n in counts.items()), f"no {prefix} stream"
+
+    def test_unknown_embodiment_names_the_available_ones(self):
+        from egosim.errors import InputError
+        from egosim.pipeline import run_retarget
+
+        with pytest.raises(InputError, match=self.plugin_name):
+            run_retarget(conformance_session(4), "no-such-embodiment", Path("/nonexistent"))
