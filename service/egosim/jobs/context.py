@@ -1,0 +1,29 @@
+"""What a job run needs from its surroundings: settings, the database, storage and a worker name."""
+
+from __future__ import annotations
+
+import os
+import socket
+from dataclasses import dataclass, field
+
+from egosim.db.engine import Database
+from egosim.jobs.storage import LocalStorage
+from egosim.settings import Settings
+
+
+def default_worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@dataclass
+class JobContext:
+    settings: Settings
+    db: Database
+    storage: LocalStorage
+    worker: str = field(default_factory=default_worker_name)
+
+    @classmethod
+    def from_settings(cls, settings: Settings, worker: str | None = None) -> JobContext:
+        db = Database(settings.resolved_database_url)
+        storage = LocalStorage(settings.artifacts_dir)
+        return cls(settings, db, storage, worker or default_worker_name())
