@@ -81,8 +81,6 @@ def cmd_triangulate(args: argparse.Namespace) -> int:
     from egosim.io import write_output
     from egosim.triangulation import triangulate_views
 
-    if len(args.views) < 2:
-        raise InputError("triangulation needs at least 2 camera views; pass one 2D keypoint folder per camera")
     session, report = triangulate_views(
         args.calibration,
         list(args.views),
@@ -173,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("triangulate", help="2D keypoints per camera + calibration → 3D session")
     p.add_argument("--calibration", required=True, help="Pose2Sim/Anipose TOML or egosim JSON calibration")
-    p.add_argument("views", nargs="+", help="one 2D keypoint input per camera (e.g. OpenPose JSON folders)")
+    p.add_argument("views", nargs="+", help="one 2D keypoint input per camera (e.g. OpenPose JSON folders), or one folder of per-camera folders")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--fps", type=float)
     p.add_argument("--min-confidence", type=float, default=0.3, dest="min_confidence")

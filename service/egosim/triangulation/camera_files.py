@@ -65,7 +65,9 @@ def load_calibration(path: str | os.PathLike[str]) -> CameraSet:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise InputError(f"calibration {p}: invalid JSON ({exc.msg} at line {exc.lineno}); fix or re-export it") from exc
+            raise InputError(
+                f"calibration {p}: invalid JSON ({exc.msg} at line {exc.lineno}); fix or re-export it"
+            ) from exc
         cams = parse_json_calibration(data, str(p))
     else:
         try:
@@ -76,17 +78,50 @@ def load_calibration(path: str | os.PathLike[str]) -> CameraSet:
     return _fix_units(cams)
 
 
+def calibration_to_json(cameras: CameraSet | list[Camera], up_axis: str | None = None) -> dict[str, Any]:
+    """The egosim JSON form of a set of cameras (metres)."""
+    cams = cameras.cameras if isinstance(cameras, CameraSet) else list(cameras)
+    up = up_axis if up_axis is not None else (cameras.up_axis if isinstance(cameras, CameraSet) else None)
+    out: dict[str, Any] = {"format": JSON_FORMAT_TAG, "units": "m"}
+    if up is not None:
+        out["up_axis"] = up
+    out["cameras"] = [
+        {
+            "name": c.name,
+            "size": list(c.size) if c.size else None,
+            "model": c.model,
+            "K": c.K.tolist(),
+            "distortion": c.distortion.tolist(),
+            "rvec": c.rvec.tolist(),
+            "tvec": c.t.tolist(),
+        }
+        for c in cams
+    ]
+    return out
+
+
+def save_calibration(
+    cameras: CameraSet | list[Camera], path: str | os.PathLike[str], up_axis: str | None = None
+) -> None:
+    """Write the egosim JSON calibration form."""
+    Path(path).write_text(json.dumps(calibration_to_json(cameras, up_axis), indent=1) + "\n", encoding="utf-8")
+
+
 def parse_toml_calibration(data: dict[str, Any], source: str = "") -> CameraSet:
     tables = [(key, value) for key, value in data.items() if isinstance(value, dict) and key != "metadata"]
     tables = [(key, value) for key, value in tables if "matrix" in value or "rotation" in value]
     if not tables:
-        raise InputError(f"calibration {source}: no camera tables with `matrix`/`rotation`; is this a Pose2Sim/Anipose file?")
+        raise InputError(
+            f"calibration {source}: no camera tables with `matrix`/`rotation`; is this a Pose2Sim/Anipose file?"
+        )
     cameras = []
     for key, table in tables:
         name = str(table.get("name", key))
         missing = [k for k in ("matrix", "rotation", "translation") if k not in table]
         if missing:
-            raise InputError(f"calibration {source}: camera {name} lacks {', '.join(missing)}; re-export the calibration")
+            raise InputError(
+                f"calibration {source}: camera {name} lacks {', '.join(missing)}; re-export the calibration"
+            )
         model = "fisheye" if bool(table.get("fisheye", False)) else "pinhole"
         cameras.append(
             Camera.from_rvec(
@@ -103,7 +138,9 @@ def parse_json_calibration(data: Any, source: str = "") -> CameraSet:
         raise InputError(f"calibration {source}: JSON calibration needs a `cameras` list (see docs/triangulation.md)")
     raw = data["cameras"]
     if isinstance(raw, dict):
-        raw = [dict(value, name=value.get("name", key)) if isinstance(value, dict) else value for key, value in raw.items()]
+        raw = [
+            dict(value, name=value.get("name", key)) if isinstance(value, dict) else value for key, value in raw.items()
+        ]
     if not isinstance(raw, list) or not all(isinstance(c, dict) for c in raw):
         raise InputError(f"calibration {source}: `cameras` must be a list of objects (see docs/triangulation.md)")
     cameras = []
@@ -131,7 +168,9 @@ def _finish(cameras: list[Camera], up: Any, units: Any, source: str) -> CameraSe
         raise InputError(f"calibration {source}: {len(cameras)} cameras is more than the {MAX_CAMERAS} supported")
     names = [c.name for c in cameras]
     if len(set(names)) != len(names):
-        raise InputError(f"calibration {source}: camera names repeat ({', '.join(names)}); give each camera its own name")
+        raise InputError(
+            f"calibration {source}: camera names repeat ({', '.join(names)}); give each camera its own name"
+        )
     return CameraSet(cameras, up_axis=_up(up, source) if up else None, units=units, source=source)
 
 
@@ -143,18 +182,21 @@ def _fix_units(cams: CameraSet) -> CameraSet:
         distance = float(np.median([np.linalg.norm(c.center) for c in cams.cameras]))
         scale = 0.001 if distance > MM_GUESS_DISTANCE else 1.0
         if scale != 1.0:
-            cams.notes.append(f"calibration translations look like millimetres (median camera distance {distance:.0f}); converted to metres")
+            cams.notes.append(
+                f"calibration translations look like millimetres (median camera distance {distance:.0f}); converted to metres"
+            )
     if scale != 1.0:
         cams.cameras = [c.transformed(np.eye(3), scale) for c in cams.cameras]
     return cams
-
 
 
 def _first(cam: dict[str, Any], keys: tuple[str, ...], name: str, source: str) -> Any:
     for key in keys:
         if key in cam:
             return cam[key]
-    raise InputError(f"calibration {source}: camera {name} lacks `{keys[0]}`; see docs/triangulation.md for the JSON form")
+    raise InputError(
+        f"calibration {source}: camera {name} lacks `{keys[0]}`; see docs/triangulation.md for the JSON form"
+    )
 
 
 def _rvec_of(value: Any, name: str) -> Any:

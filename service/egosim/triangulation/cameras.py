@@ -74,6 +74,33 @@ class Camera:
         rvec = _finite(rvec, (3,), name, "rotation vector")
         return cls(name=name, K=K, R=rodrigues(rvec), t=tvec, distortion=distortion, size=size, model=model)
 
+    @classmethod
+    def looking_at(
+        cls,
+        name: str,
+        position,
+        target,
+        *,
+        focal_px: float = 1000.0,
+        size=(1280, 720),
+        up=(0.0, 0.0, 1.0),
+        distortion=(),
+        model: str = "pinhole",
+    ) -> Camera:
+        """A camera at `position` aimed at `target`, image up along `up` (for synthetic rigs and tests)."""
+        position, target, up = (np.asarray(v, dtype=np.float64) for v in (position, target, up))
+        forward = target - position
+        forward /= np.linalg.norm(forward)
+        right = np.cross(forward, up)
+        if np.linalg.norm(right) < 1e-9:
+            raise InputError(f"camera {name}: `up` is parallel to the viewing direction; pick another up vector")
+        right /= np.linalg.norm(right)
+        down = np.cross(forward, right)
+        rotation = np.stack([right, down, forward])  # rows: camera x, y, z axes in world coordinates
+        w, h = size
+        K = np.array([[focal_px, 0.0, (w - 1) / 2], [0.0, focal_px, (h - 1) / 2], [0.0, 0.0, 1.0]])
+        return cls(name, K, rotation, -rotation @ position, distortion, (float(w), float(h)), model)
+
     @property
     def rvec(self) -> np.ndarray:
         return rotation_to_rvec(self.R)

@@ -5,13 +5,18 @@ rows `w * (u * P[2] - P[0])` and `w * (v * P[2] - P[1])` (u, v undistorted pixel
 the 3D point is the right singular vector of the smallest singular value. Its reprojection error is the mean
 pixel distance, over the cameras used, between the observed (distorted) keypoint and the projection of the
 3D point through the full lens model.
-While that error exceeds `max_reprojection_px` and more than `min_cameras` cameras remain, the camera whose
-removal lowers the error most is dropped (a leave-one-out search, so one bad view cannot hide by dragging
-the point towards itself). A point still above the threshold is rejected (NaN), as Pose2Sim does.
+While that error exceeds `max_reprojection_px` and at least `min_cameras` cameras would remain, one more camera
+is switched off: every subset with that many cameras off is tried and the one with the lowest error kept (as
+Pose2Sim does; judging cameras by what their removal does, not by their own residual, stops one bad view from
+hiding by dragging the point towards itself). Rigs with many cameras fall back to dropping one camera at a time
+once the subsets of a level exceed `MAX_SUBSETS_PER_LEVEL`. A point still above the threshold with the fewest
+cameras is rejected (NaN), as Pose2Sim does.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,6 +24,9 @@ import numpy as np
 
 from egosim.errors import InputError
 from egosim.triangulation.cameras import Camera
+
+#: Camera subsets tried per exclusion level before falling back to dropping one camera at a time.
+MAX_SUBSETS_PER_LEVEL = 64
 
 
 @dataclass
@@ -75,13 +83,13 @@ def triangulate_detailed(
     mean_err = _mean_error(cam_err, used)
 
     threshold = float(max_reprojection_px)
-    for _ in range(max(0, n_cams - min_cameras)):
-        bad = np.flatnonzero((mean_err > threshold) & (used.sum(axis=0) > min_cameras))
+    for n_off in range(1, n_cams - min_cameras + 1):
+        bad = np.flatnonzero((mean_err > threshold) & (observed.sum(axis=0) - n_off >= min_cameras))
         if bad.size == 0:
             break
-        points[bad], used[:, bad], cam_err[:, bad], mean_err[bad] = _drop_worst_camera(
-            ideal[:, bad], flat_w[:, bad], flat_px[:, bad], used[:, bad], projections, cameras,
-            (points[bad], cam_err[:, bad], mean_err[bad]),
+        points[bad], used[:, bad], cam_err[:, bad], mean_err[bad] = _best_subset(
+            n_off, ideal[:, bad], flat_w[:, bad], flat_px[:, bad], observed[:, bad], projections, cameras,
+            (points[bad], used[:, bad], cam_err[:, bad], mean_err[bad]), min_cameras,
         )  # fmt: skip
 
     enough = used.sum(axis=0) >= min_cameras
@@ -114,7 +122,9 @@ def _check_inputs(points2d, confidence, cameras, min_cameras: int) -> tuple[np.n
     if weights.shape != pixels.shape[:3]:
         raise InputError(f"confidence shape {weights.shape} does not match 2D keypoints {pixels.shape[:3]}")
     if len(cameras) != pixels.shape[0]:
-        raise InputError(f"{pixels.shape[0]} camera views but {len(cameras)} calibrated cameras; give one calibration per view")
+        raise InputError(
+            f"{pixels.shape[0]} camera views but {len(cameras)} calibrated cameras; give one calibration per view"
+        )
     if min_cameras < 2:
         raise InputError(f"min_cameras must be at least 2, got {min_cameras}")
     if pixels.shape[0] < min_cameras:
@@ -151,27 +161,35 @@ def _mean_error(cam_err: np.ndarray, used: np.ndarray) -> np.ndarray:
         return np.where(n_used > 0, total / np.maximum(n_used, 1), np.nan)
 
 
-def _drop_worst_camera(ideal, weights, observed_px, used, projections, cameras, current):
-    """For each point drop the one used camera whose removal gives the lowest mean reprojection error
-    (points for which no removal gives a finite error keep `current` = (points, camera errors, mean error))."""
-    n_cams, n = used.shape
-    best_points, best_cam_err, best_err = (np.array(a, dtype=np.float64) for a in current)
+def _exclusion_sets(n_cams: int, n_off: int) -> list[tuple[int, ...]]:
+    """Which cameras to switch off at one level: every combination while there are few, else one more
+    camera at a time (greedy), so the cost stays bounded for large rigs."""
+    if math.comb(n_cams, n_off) <= MAX_SUBSETS_PER_LEVEL:
+        return list(itertools.combinations(range(n_cams), n_off))
+    return [(c,) for c in range(n_cams)]
+
+
+def _best_subset(n_off, ideal, weights, observed_px, observed, projections, cameras, current, min_cameras):
+    """Re-triangulate points from the camera subsets with `n_off` cameras switched off and keep, per point,
+    the subset with the lowest mean reprojection error. `current` = (points, used, camera errors, mean error)
+    of the previous level; beyond `MAX_SUBSETS_PER_LEVEL` subsets the previous level's cameras are the start
+    and one more is dropped (greedy)."""
+    n_cams, n = observed.shape
+    greedy = math.comb(n_cams, n_off) > MAX_SUBSETS_PER_LEVEL
+    start = current[1] if greedy else observed
+    best_points, best_used, best_cam_err = (np.array(a) for a in current[:3])
     best_err = np.full(n, np.inf)
-    best_cam = np.full(n, -1)
-    for c in range(n_cams):
-        trial = used.copy()
-        trial[c] = False
-        candidates = used[c]
+    for off in _exclusion_sets(n_cams, n_off):
+        trial = start.copy()
+        trial[list(off)] = False
         pts = _solve(ideal, weights * trial, projections)
         errs = _camera_errors(pts, observed_px, cameras)
-        mean = _mean_error(errs, trial)
-        better = candidates & (np.nan_to_num(mean, nan=np.inf) < best_err)
+        mean = np.nan_to_num(_mean_error(errs, trial), nan=np.inf)
+        better = (trial.sum(axis=0) >= min_cameras) & (mean < best_err)
         best_err[better] = mean[better]
-        best_cam[better] = c
         best_points[better] = pts[better]
+        best_used[:, better] = trial[:, better]
         best_cam_err[:, better] = errs[:, better]
-    new_used = used.copy()
-    dropped = best_cam >= 0
-    new_used[best_cam[dropped], np.flatnonzero(dropped)] = False
-    best_err[~dropped] = np.asarray(current[2], dtype=np.float64)[~dropped]
-    return best_points, new_used, best_cam_err, best_err
+    unchanged = ~np.isfinite(best_err)
+    best_err[unchanged] = np.asarray(current[3])[unchanged]
+    return best_points, best_used, best_cam_err, best_err
