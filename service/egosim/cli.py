@@ -58,8 +58,11 @@ def _parse_options(pairs: Sequence[str] | None) -> dict[str, Any]:
 
 
 def _import_options(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("skeleton", "marker_map", "up_axis", "units", "person")
-    return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    names = ("skeleton", "marker_map", "up_axis", "units", "person", "video")
+    options = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    if isinstance(options.get("person"), str) and options["person"].lstrip("-").isdigit():
+        options["person"] = int(options["person"])
+    return options
 
 
 def _read(args: argparse.Namespace):
@@ -153,8 +156,13 @@ def _add_input_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--skeleton", help="2D/3D layout of array inputs, e.g. coco17, halpe26, mediapipe33")
     p.add_argument("--marker-map", dest="marker_map", help="JSON file mapping marker names to BODY_25 names")
     p.add_argument("--up-axis", dest="up_axis", choices=["x", "y", "z", "-x", "-y", "-z"], help="vertical axis of the input")
-    p.add_argument("--units", choices=["mm", "cm", "m"], help="length unit when the file does not say")
-    p.add_argument("--person", type=int, help="which detected person to track (index in the first frame)")
+    p.add_argument("--units", choices=["mm", "cm", "m", "in"], help="length unit when the file does not say")
+    p.add_argument(
+        "--person",
+        help="which person to track when several are seen: a rank among person tracks (0 = most seen), "
+        "'largest' or 'smallest' (default: per format, see docs/formats.md)",
+    )
+    p.add_argument("--video", type=int, help="which video of a multi-video file (VASC arrays) to read")
 
 
 def build_parser() -> argparse.ArgumentParser:

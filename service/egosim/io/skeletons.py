@@ -64,10 +64,49 @@ COCO_17 = Skeleton("coco17", _COCO17, _COCO17_MAP, "COCO-17 keypoints (COCO data
 
 COCO_18 = Skeleton(
     "coco18",
-    ("Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "RHip", "RKnee",
-     "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar"),  # fmt: skip
-    {n: n for n in ("Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "RHip",
-                    "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar")},  # fmt: skip
+    (
+        "Nose",
+        "Neck",
+        "RShoulder",
+        "RElbow",
+        "RWrist",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+        "RHip",
+        "RKnee",
+        "RAnkle",
+        "LHip",
+        "LKnee",
+        "LAnkle",
+        "REye",
+        "LEye",
+        "REar",
+        "LEar",
+    ),  # fmt: skip
+    {
+        n: n
+        for n in (
+            "Nose",
+            "Neck",
+            "RShoulder",
+            "RElbow",
+            "RWrist",
+            "LShoulder",
+            "LElbow",
+            "LWrist",
+            "RHip",
+            "RKnee",
+            "RAnkle",
+            "LHip",
+            "LKnee",
+            "LAnkle",
+            "REye",
+            "LEye",
+            "REar",
+            "LEar",
+        )
+    },  # fmt: skip
     "OpenPose COCO-18 (COCO-17 plus Neck, OpenPose order)",
 )
 
@@ -82,72 +121,219 @@ COCO_WHOLEBODY = Skeleton(
 
 BODY_25B = Skeleton(
     "body25b",
-    ("Nose", "LEye", "REye", "LEar", "REar", "LShoulder", "RShoulder", "LElbow", "RElbow", "LWrist", "RWrist",
-     "LHip", "RHip", "LKnee", "RKnee", "LAnkle", "RAnkle", "UpperNeck", "HeadTop",
-     "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel"),  # fmt: skip
+    (
+        "Nose",
+        "LEye",
+        "REye",
+        "LEar",
+        "REar",
+        "LShoulder",
+        "RShoulder",
+        "LElbow",
+        "RElbow",
+        "LWrist",
+        "RWrist",
+        "LHip",
+        "RHip",
+        "LKnee",
+        "RKnee",
+        "LAnkle",
+        "RAnkle",
+        "UpperNeck",
+        "HeadTop",
+        "LBigToe",
+        "LSmallToe",
+        "LHeel",
+        "RBigToe",
+        "RSmallToe",
+        "RHeel",
+    ),  # fmt: skip
     {n: n for n in BODY_25 if n not in ("Neck", "MidHip")},
     "OpenPose BODY_25B (experimental model; used by Pose2Sim). UpperNeck/HeadTop are not mapped",
 )
 
 HALPE_26 = Skeleton(
     "halpe26",
-    _COCO17 + ("head", "neck", "hip", "left_big_toe", "right_big_toe", "left_small_toe", "right_small_toe",
-               "left_heel", "right_heel"),  # fmt: skip
+    _COCO17
+    + (
+        "head",
+        "neck",
+        "hip",
+        "left_big_toe",
+        "right_big_toe",
+        "left_small_toe",
+        "right_small_toe",
+        "left_heel",
+        "right_heel",
+    ),  # fmt: skip
     _COCO17_MAP | _FEET | {"Neck": "neck", "MidHip": "hip"},
     "Halpe-26 (AlphaPose, RTMPose body26)",
 )
 
 H36M_17 = Skeleton(
     "h36m17",
-    ("pelvis", "right_hip", "right_knee", "right_ankle", "left_hip", "left_knee", "left_ankle", "spine",
-     "thorax", "neck_nose", "head", "left_shoulder", "left_elbow", "left_wrist", "right_shoulder",
-     "right_elbow", "right_wrist"),  # fmt: skip
-    {"MidHip": "pelvis", "Neck": "thorax", "Nose": "neck_nose"} | _sided({
-        "{S}Hip": "{s}_hip", "{S}Knee": "{s}_knee", "{S}Ankle": "{s}_ankle", "{S}Shoulder": "{s}_shoulder",
-        "{S}Elbow": "{s}_elbow", "{S}Wrist": "{s}_wrist",
-    }),  # fmt: skip
+    (
+        "pelvis",
+        "right_hip",
+        "right_knee",
+        "right_ankle",
+        "left_hip",
+        "left_knee",
+        "left_ankle",
+        "spine",
+        "thorax",
+        "neck_nose",
+        "head",
+        "left_shoulder",
+        "left_elbow",
+        "left_wrist",
+        "right_shoulder",
+        "right_elbow",
+        "right_wrist",
+    ),  # fmt: skip
+    {"MidHip": "pelvis", "Neck": "thorax", "Nose": "neck_nose"}
+    | _sided(
+        {
+            "{S}Hip": "{s}_hip",
+            "{S}Knee": "{s}_knee",
+            "{S}Ankle": "{s}_ankle",
+            "{S}Shoulder": "{s}_shoulder",
+            "{S}Elbow": "{s}_elbow",
+            "{S}Wrist": "{s}_wrist",
+        }
+    ),  # fmt: skip
     "Human3.6M 17 joints (VideoPose3D order)",
 )
 
 LSP_14 = Skeleton(
     "lsp14",
-    ("right_ankle", "right_knee", "right_hip", "left_hip", "left_knee", "left_ankle", "right_wrist",
-     "right_elbow", "right_shoulder", "left_shoulder", "left_elbow", "left_wrist", "neck", "head_top"),
-    _sided({
-        "{S}Hip": "{s}_hip", "{S}Knee": "{s}_knee", "{S}Ankle": "{s}_ankle", "{S}Shoulder": "{s}_shoulder",
-        "{S}Elbow": "{s}_elbow", "{S}Wrist": "{s}_wrist",
-    }),  # fmt: skip
+    (
+        "right_ankle",
+        "right_knee",
+        "right_hip",
+        "left_hip",
+        "left_knee",
+        "left_ankle",
+        "right_wrist",
+        "right_elbow",
+        "right_shoulder",
+        "left_shoulder",
+        "left_elbow",
+        "left_wrist",
+        "neck",
+        "head_top",
+    ),
+    _sided(
+        {
+            "{S}Hip": "{s}_hip",
+            "{S}Knee": "{s}_knee",
+            "{S}Ankle": "{s}_ankle",
+            "{S}Shoulder": "{s}_shoulder",
+            "{S}Elbow": "{s}_elbow",
+            "{S}Wrist": "{s}_wrist",
+        }
+    ),  # fmt: skip
     "Leeds Sports Pose 14 (neck/head top are upper-neck points: not mapped)",
 )
 
 SMIL_24 = Skeleton(
     "smil24",
-    ("pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle",
-     "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar", "right_collar", "head",
-     "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-     "left_hand", "right_hand"),  # fmt: skip
-    {"Neck": "neck"} | _sided({
-        "{S}Hip": "{s}_hip", "{S}Knee": "{s}_knee", "{S}Ankle": "{s}_ankle", "{S}Shoulder": "{s}_shoulder",
-        "{S}Elbow": "{s}_elbow", "{S}Wrist": "{s}_wrist", "{S}BigToe": "{s}_foot",
-    }),  # fmt: skip
+    (
+        "pelvis",
+        "left_hip",
+        "right_hip",
+        "spine1",
+        "left_knee",
+        "right_knee",
+        "spine2",
+        "left_ankle",
+        "right_ankle",
+        "spine3",
+        "left_foot",
+        "right_foot",
+        "neck",
+        "left_collar",
+        "right_collar",
+        "head",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+        "left_hand",
+        "right_hand",
+    ),  # fmt: skip
+    {"Neck": "neck"}
+    | _sided(
+        {
+            "{S}Hip": "{s}_hip",
+            "{S}Knee": "{s}_knee",
+            "{S}Ankle": "{s}_ankle",
+            "{S}Shoulder": "{s}_shoulder",
+            "{S}Elbow": "{s}_elbow",
+            "{S}Wrist": "{s}_wrist",
+            "{S}BigToe": "{s}_foot",
+        }
+    ),  # fmt: skip
     "MINI-RGBD / SMIL (SMPL) 24 joints; MidHip derived from the hips (the SMPL pelvis joint sits higher)",
 )
 
 MEDIAPIPE_33 = Skeleton(
     "mediapipe33",
-    ("nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
-     "left_ear", "right_ear", "mouth_left", "mouth_right", "left_shoulder", "right_shoulder", "left_elbow",
-     "right_elbow", "left_wrist", "right_wrist", "left_pinky", "right_pinky", "left_index", "right_index",
-     "left_thumb", "right_thumb", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle",
-     "right_ankle", "left_heel", "right_heel", "left_foot_index", "right_foot_index"),  # fmt: skip
+    (
+        "nose",
+        "left_eye_inner",
+        "left_eye",
+        "left_eye_outer",
+        "right_eye_inner",
+        "right_eye",
+        "right_eye_outer",
+        "left_ear",
+        "right_ear",
+        "mouth_left",
+        "mouth_right",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+        "left_pinky",
+        "right_pinky",
+        "left_index",
+        "right_index",
+        "left_thumb",
+        "right_thumb",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
+        "left_heel",
+        "right_heel",
+        "left_foot_index",
+        "right_foot_index",
+    ),  # fmt: skip
     _COCO17_MAP | _sided({"{S}Heel": "{s}_heel", "{S}BigToe": "{s}_foot_index"}),
     "MediaPipe Pose / BlazePose 33 landmarks (world landmarks are y-down)",
 )
 
 SKELETONS: dict[str, Skeleton] = {
     s.name: s
-    for s in (BODY_25_SKELETON, BODY_25B, COCO_17, COCO_18, COCO_WHOLEBODY, HALPE_26, H36M_17, LSP_14, SMIL_24,
-              MEDIAPIPE_33)  # fmt: skip
+    for s in (
+        BODY_25_SKELETON,
+        BODY_25B,
+        COCO_17,
+        COCO_18,
+        COCO_WHOLEBODY,
+        HALPE_26,
+        H36M_17,
+        LSP_14,
+        SMIL_24,
+        MEDIAPIPE_33,
+    )  # fmt: skip
 }
 _ALIASES = {"body25": "body25", "openpose": "body25", "coco": "coco17", "cocowholebody": "coco_wholebody",
             "wholebody": "coco_wholebody", "halpe": "halpe26", "h36m": "h36m17", "human36m": "h36m17",
