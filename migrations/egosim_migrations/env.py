@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from alembic import context
-
 from egosim.db.engine import make_engine
 from egosim.db.models import Base
 

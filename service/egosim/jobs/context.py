@@ -7,7 +7,7 @@ import socket
 from dataclasses import dataclass, field
 
 from egosim.db.engine import Database
-from egosim.jobs.storage import LocalStorage
+from egosim.jobs.storage import LocalStorage, Storage
 from egosim.settings import Settings
 
 
@@ -19,7 +19,7 @@ def default_worker_name() -> str:
 class JobContext:
     settings: Settings
     db: Database
-    storage: LocalStorage
+    storage: Storage
     worker: str = field(default_factory=default_worker_name)
 
     @classmethod

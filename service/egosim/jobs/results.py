@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,9 @@ from sqlalchemy.orm import Session
 
 from egosim.db.models import Annotation, Artifact, KeypointError, Report
 from egosim.jobs.storage import media_type
+
+#: annotation rows kept per job (the MCAP keeps everything)
+MAX_ANNOTATIONS = 100_000
 
 
 def _number(value: Any) -> float | None:
@@ -34,11 +38,42 @@ def describe_files(workspace: Path) -> list[dict[str, Any]]:
     return [
         {"name": p.name, "size": p.stat().st_size, "media_type": media_type(p.name), "sha256": _sha256(p)}
         for p in sorted(workspace.iterdir())
-        if p.is_file()
+        if p.is_file() and not p.name.startswith(".")  # the pipeline's own temporary files
     ]
 
 
-def record_results(db: Session, job_id: str, lab_id: str, report: dict[str, Any], files: list[dict[str, Any]]) -> None:
+def read_annotations(mcap_path: Path, limit: int = MAX_ANNOTATIONS) -> list[dict[str, Any]]:
+    """JSON messages on ``/annotations/...`` topics of a job's streams, as annotation rows."""
+    from mcap.reader import make_reader
+
+    items: list[dict[str, Any]] = []
+    if not mcap_path.is_file():
+        return items
+    with open(mcap_path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        topics = [c.topic for c in summary.channels.values() if c.topic.startswith("/annotations/")] if summary else []
+        if not topics:
+            return items
+        for _, channel, message in reader.iter_messages(topics=topics):
+            try:
+                data = json.loads(message.data)
+            except ValueError:
+                continue
+            if not isinstance(data, dict):
+                continue
+            data.setdefault("kind", channel.topic.removeprefix("/annotations/"))
+            data.setdefault("start_s", message.log_time / 1e9)
+            data["topic"] = channel.topic
+            items.append(data)
+            if len(items) >= limit:
+                break
+    return items
+
+
+def record_results(
+    db: Session, job_id: str, lab_id: str, report: dict[str, Any], files: list[dict[str, Any]], workspace: Path | None = None
+) -> None:
     quality = report.get("quality") if isinstance(report.get("quality"), dict) else {}
     flagged = _number(quality.get("flagged_frames"))
     db.add(
@@ -61,7 +96,9 @@ def record_results(db: Session, job_id: str, lab_id: str, report: dict[str, Any]
     if isinstance(per_keypoint, dict):
         for name, value in per_keypoint.items():
             db.add(KeypointError(job_id=job_id, keypoint=str(name)[:64], mae_mm=_number(value)))
-    for item in _annotations(report):
+    streamed = read_annotations(workspace / "streams.mcap") if workspace is not None else []
+    reported = report.get("annotations") if isinstance(report.get("annotations"), list) else []
+    for item in _annotations({**report, "annotations": [*reported, *streamed]}):
         db.add(Annotation(job_id=job_id, lab_id=lab_id, **item))
     for f in files:
         db.add(Artifact(job_id=job_id, **f))

@@ -48,6 +48,11 @@ def _check_name(value: str) -> str:
 class Storage(abc.ABC):
     """Where uploaded sessions and job artifacts live."""
 
+    @property
+    @abc.abstractmethod
+    def upload_dir(self) -> Path:
+        """Local scratch space for incoming uploads (on the same file system as the sessions)."""
+
     @abc.abstractmethod
     def put_session(self, session_id: str, source: Path) -> str:
         """Move the canonical session file `source` into storage; returns its key."""
@@ -71,8 +76,16 @@ class Storage(abc.ABC):
     def discard(self, workspace: Path) -> None: ...
 
     @abc.abstractmethod
+    def discard_workspaces(self, job_id: str) -> None:
+        """Remove workspaces left by earlier attempts of a job."""
+
+    @abc.abstractmethod
     def list_artifacts(self, job_id: str) -> list[tuple[str, int]]:
         """(name, size) of every committed artifact of a job."""
+
+    @abc.abstractmethod
+    def artifact_path(self, job_id: str, name: str) -> Path:
+        """A local path of a committed artifact (served with its Content-Length)."""
 
     @abc.abstractmethod
     def open_artifact(self, job_id: str, name: str) -> BinaryIO: ...
@@ -93,7 +106,6 @@ class LocalStorage(Storage):
         for sub in ("sessions", "jobs", "work", "uploads"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
-    # Uploads are spooled here (same file system, so the final move is a rename).
     @property
     def upload_dir(self) -> Path:
         return self.root / "uploads"

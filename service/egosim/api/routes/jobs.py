@@ -1,0 +1,128 @@
+"""Jobs: create (validated against the plugin registry), get, list with filters and pagination, cancel."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query
+from sqlalchemy import func, select, update
+
+from egosim import registry
+from egosim.api.deps import ContextDep, DbDep, DispatcherDep, LabDep
+from egosim.api.routes.sessions import is_id, owned_session
+from egosim.api.schemas import AnnotationOut, JobCreate, JobCreated, JobList, JobOut, JobStatus, Problem
+from egosim.db.models import Annotation, Job, utcnow
+from egosim.errors import InputError
+
+log = logging.getLogger("egosim.api")
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+_ERRORS = {401: {"model": Problem}, 404: {"model": Problem}}
+
+
+def owned_job(db: DbDep, lab_id: str, job_id: str) -> Job:
+    job = db.get(Job, job_id) if is_id(job_id) else None
+    if job is None or job.lab_id != lab_id:
+        raise HTTPException(status_code=404, detail=f"no job {job_id!r}")
+    return job
+
+
+def _validate(body: JobCreate) -> None:
+    info = registry.get(body.embodiment)  # InputError (422) naming the available embodiments
+    assert info.manifest is not None
+    offered = set(info.manifest.modalities)
+    if body.modalities is not None and not set(body.modalities) <= offered:
+        extra = sorted(set(body.modalities) - offered)
+        raise InputError(f"embodiment {body.embodiment!r} has no {', '.join(extra)}; it offers {sorted(offered) or 'none'}")
+    unknown = set(body.options) - set(info.manifest.default_options)
+    if unknown:
+        raise InputError(
+            f"unknown option(s) {sorted(unknown)} for embodiment {body.embodiment!r}; "
+            f"known: {sorted(info.manifest.default_options) or 'none'}"
+        )
+    frames = body.frames
+    if frames and frames.start is not None and frames.stop is not None and frames.stop <= frames.start:
+        raise InputError("frames.stop must be greater than frames.start")
+
+
+@router.post(
+    "",
+    status_code=202,
+    response_model=JobCreated,
+    responses={**_ERRORS, 422: {"model": Problem, "description": "unknown embodiment, modality or option"},
+               503: {"model": Problem, "description": "the job queue is unreachable"}},
+)
+def create_job(lab: LabDep, db: DbDep, ctx: ContextDep, dispatcher: DispatcherDep, body: JobCreate) -> JobCreated:
+    session = owned_session(db, lab.id, body.session_id)
+    _validate(body)
+    if body.frames and body.frames.start is not None and body.frames.start >= session.frames:
+        raise InputError(f"frames.start {body.frames.start} is past the session's {session.frames} frames")
+    job = Job(
+        lab_id=lab.id, session_id=session.id, embodiment=body.embodiment, modalities=body.modalities, options=body.options,
+        frame_start=body.frames.start if body.frames else None, frame_stop=body.frames.stop if body.frames else None,
+        max_attempts=ctx.settings.job_max_attempts, message="queued",
+    )
+    db.add(job)
+    db.commit()  # the row exists before any worker can see the message
+    try:
+        dispatcher.submit(job.id)
+    except Exception as exc:  # noqa: BLE001 - the broker is down: say so, and do not leave a phantom queued job
+        log.error("cannot dispatch job %s: %s", job.id, exc)
+        db.execute(update(Job).where(Job.id == job.id).values(status="failed", error=f"could not queue the job: {exc}", finished_at=utcnow()))
+        db.commit()
+        raise HTTPException(status_code=503, detail="the job queue (broker) is unreachable; try again later") from exc
+    return JobCreated(id=job.id, status="queued")
+
+
+@router.get("", response_model=JobList, responses=_ERRORS, response_model_exclude_none=True)
+def list_jobs(
+    lab: LabDep,
+    db: DbDep,
+    status: JobStatus | None = None,
+    embodiment: Annotated[str | None, Query(max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")] = None,
+    session_id: Annotated[str | None, Query(pattern=r"^[0-9a-f]{32}$")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> JobList:
+    base = select(Job).where(Job.lab_id == lab.id)
+    if status:
+        base = base.where(Job.status == status)
+    if embodiment:
+        base = base.where(Job.embodiment == embodiment)
+    if session_id:
+        base = base.where(Job.session_id == session_id)
+    count = db.scalar(select(func.count()).select_from(base.subquery())) or 0
+    rows = db.scalars(base.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)).all()
+    return JobList(data=[JobOut.model_validate(j) for j in rows], count=count)
+
+
+@router.get("/{job_id}", response_model=JobOut, responses=_ERRORS, response_model_exclude_none=True)
+def get_job(lab: LabDep, db: DbDep, job_id: str) -> JobOut:
+    return JobOut.model_validate(owned_job(db, lab.id, job_id))
+
+
+@router.post(
+    "/{job_id}/cancel",
+    response_model=JobOut,
+    responses={**_ERRORS, 409: {"model": Problem, "description": "the job already finished"}},
+    response_model_exclude_none=True,
+)
+def cancel_job(lab: LabDep, db: DbDep, job_id: str) -> JobOut:
+    """Cancel a queued or running job (a running one stops at its next progress step). Cancelling twice is fine."""
+    job = owned_job(db, lab.id, job_id)
+    done = db.execute(
+        update(Job).where(Job.id == job.id, Job.status.in_(("queued", "running")))
+        .values(status="cancelled", finished_at=utcnow(), message="cancelled")
+    )
+    db.commit()
+    db.refresh(job)
+    if done.rowcount != 1 and job.status != "cancelled":
+        raise HTTPException(status_code=409, detail=f"job {job.id} already {job.status}")
+    return JobOut.model_validate(job)
+
+
+@router.get("/{job_id}/annotations", response_model=list[AnnotationOut], responses=_ERRORS)
+def list_annotations(lab: LabDep, db: DbDep, job_id: str) -> list[AnnotationOut]:
+    job = owned_job(db, lab.id, job_id)
+    rows = db.scalars(select(Annotation).where(Annotation.job_id == job.id).order_by(Annotation.id)).all()
+    return [AnnotationOut.model_validate(r) for r in rows]

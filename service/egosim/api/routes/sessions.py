@@ -1,0 +1,193 @@
+"""Sessions: streamed upload through the same importers as the CLI, idempotent by content hash; list, get, delete."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import re
+import shutil
+import uuid
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, Form, HTTPException, Query, Response, UploadFile
+from sqlalchemy import func, select, update
+from sqlalchemy.exc import IntegrityError
+
+from egosim.api.deps import ContextDep, DbDep, LabDep
+from egosim.api.schemas import Problem, SessionCreated, SessionList, SessionOut
+from egosim.db.models import Job, SessionRecord, new_id
+from egosim.errors import InputError
+from egosim.jobs.context import JobContext
+
+log = logging.getLogger("egosim.api")
+router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+_SUFFIX = re.compile(r"^\.[A-Za-z0-9]{1,10}$")
+_ID = re.compile(r"[0-9a-f]{32}")
+_ERRORS = {401: {"model": Problem}, 404: {"model": Problem}}
+_UPLOAD_ERRORS = {
+    400: {"model": Problem, "description": "the file cannot be read"},
+    401: {"model": Problem},
+    413: {"model": Problem, "description": "larger than EGOSIM_MAX_UPLOAD_BYTES"},
+    415: {"model": Problem, "description": "unsupported input format"},
+    422: {"model": Problem, "description": "the file holds no usable session, or bad form fields"},
+}
+
+
+def _safe_suffix(filename: str | None) -> str:
+    """Only the extension of the client's file name is used (format detection); never the name itself."""
+    name = (filename or "").lower()
+    for double in (".tar.gz", ".json.gz"):
+        if name.endswith(double):
+            return double
+    suffix = Path(name).suffix
+    return suffix if _SUFFIX.match(suffix) else ""
+
+
+def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: float | None) -> Any:
+    try:
+        from egosim.io import read_input
+    except ImportError:
+        read_input = None
+    if read_input is None:  # the importers are not installed yet: canonical session files only
+        from egosim.session import is_canonical_file, load_session
+
+        if fmt not in (None, "egosim") or not is_canonical_file(path):
+            from egosim.errors import UnsupportedFormatError
+
+            raise UnsupportedFormatError("only canonical egosim session files (.npz) can be imported here") from None
+        return load_session(path)
+    try:
+        return read_input(path, format=fmt, fps=fps, age_months=age_months)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a file that trips an importer is still the client's bad file
+        log.warning("importer failed on an upload", exc_info=True)
+        raise InputError(f"cannot read this file ({type(exc).__name__}: {exc}); check its format or pass format=", http_status=422) from exc
+
+
+def _spool(upload: UploadFile, folder: Path) -> tuple[Path, str, int]:
+    """Copy the upload to `folder` in chunks, hashing as it goes."""
+    folder.mkdir(parents=True)
+    target = folder / f"upload{_safe_suffix(upload.filename)}"
+    digest = hashlib.sha256()
+    size = 0
+    with open(target, "wb") as out:
+        for chunk in iter(lambda: upload.file.read(1 << 20), b""):
+            digest.update(chunk)
+            size += len(chunk)
+            out.write(chunk)
+    return target, digest.hexdigest(), size
+
+
+def _import(ctx: JobContext, source: Path, fmt: str | None, fps: float | None, age_months: float | None) -> tuple[Path, Any]:
+    from egosim.session import Session, save_session
+
+    session = _read_input(source, fmt, fps, age_months)
+    if not isinstance(session, Session):
+        raise InputError(
+            "this is a 2D keypoint session; triangulate it first (egosim triangulate) and upload the 3D session",
+            http_status=422,
+        )
+    if age_months is not None:
+        session.subject.age_months = age_months
+    canonical = source.parent / "session.npz"
+    save_session(session, canonical)
+    return canonical, session
+
+
+@router.post(
+    "",
+    status_code=201,
+    response_model=SessionCreated,
+    responses=_UPLOAD_ERRORS,
+    summary="Upload a keypoint session (any supported format)",
+)
+def upload_session(
+    lab: LabDep,
+    ctx: ContextDep,
+    db: DbDep,
+    file: Annotated[UploadFile, File(description="the session file (format auto-detected)")],
+    format: Annotated[str | None, Form(max_length=64, description="override format detection")] = None,
+    fps: Annotated[float | None, Form(gt=0, le=10000)] = None,
+    age_months: Annotated[float | None, Form(ge=0, le=240)] = None,
+    name: Annotated[str | None, Form(max_length=300)] = None,
+) -> SessionCreated:
+    folder = ctx.storage.upload_dir / uuid.uuid4().hex
+    try:
+        source, content_sha, size = _spool(file, folder)
+        if size == 0:
+            raise InputError("the uploaded file is empty", http_status=400)
+        params = json.dumps({"format": format, "fps": fps, "age_months": age_months}, sort_keys=True)
+        upload_key = hashlib.sha256(f"{content_sha}\n{params}".encode()).hexdigest()
+        existing = db.scalar(select(SessionRecord).where(SessionRecord.lab_id == lab.id, SessionRecord.upload_key == upload_key))
+        if existing is not None:
+            return SessionCreated.model_validate(existing).model_copy(update={"duplicate": True})
+        canonical, session = _import(ctx, source, format, fps, age_months)
+        summary = session.summary()
+        session_id = new_id()
+        record = SessionRecord(
+            id=session_id, lab_id=lab.id, name=(name or "").replace("\x00", "")[:300], content_sha256=content_sha, upload_key=upload_key,
+            format=str(summary["format"])[:64], frames=int(summary["frames"]), keypoints=int(summary["keypoints"]),
+            fps=float(summary["fps"]), age_months=session.subject.age_months, size_bytes=size,
+            storage_key=ctx.storage.put_session(session_id, canonical),
+        )
+        db.add(record)
+        try:
+            db.commit()
+        except IntegrityError:  # the same file uploaded twice at once: the other request won
+            db.rollback()
+            ctx.storage.delete_session(record.storage_key)
+            existing = db.scalar(select(SessionRecord).where(SessionRecord.lab_id == lab.id, SessionRecord.upload_key == upload_key))
+            if existing is None:
+                raise
+            return SessionCreated.model_validate(existing).model_copy(update={"duplicate": True})
+        return SessionCreated.model_validate(record)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@router.get("", response_model=SessionList, responses=_ERRORS)
+def list_sessions(
+    lab: LabDep,
+    db: DbDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> SessionList:
+    base = select(SessionRecord).where(SessionRecord.lab_id == lab.id)
+    count = db.scalar(select(func.count()).select_from(base.subquery())) or 0
+    rows = db.scalars(base.order_by(SessionRecord.created_at.desc(), SessionRecord.id).limit(limit).offset(offset)).all()
+    return SessionList(data=[SessionOut.model_validate(r) for r in rows], count=count)
+
+
+def is_id(value: str) -> bool:
+    """Ids are made by the server (32 hex digits); anything else cannot exist, so it is not even looked up."""
+    return _ID.fullmatch(value) is not None
+
+
+def owned_session(db: DbDep, lab_id: str, session_id: str) -> SessionRecord:
+    record = db.get(SessionRecord, session_id) if is_id(session_id) else None
+    if record is None or record.lab_id != lab_id:
+        raise HTTPException(status_code=404, detail=f"no session {session_id!r}")
+    return record
+
+
+@router.get("/{session_id}", response_model=SessionOut, responses=_ERRORS)
+def get_session(lab: LabDep, db: DbDep, session_id: str) -> SessionOut:
+    return SessionOut.model_validate(owned_session(db, lab.id, session_id))
+
+
+@router.delete("/{session_id}", status_code=204, responses=_ERRORS, response_class=Response)
+def delete_session(lab: LabDep, db: DbDep, ctx: ContextDep, session_id: str) -> Response:
+    """Delete a session with its jobs and their artifacts (running jobs are cancelled first)."""
+    record = owned_session(db, lab.id, session_id)
+    job_ids = list(db.scalars(select(Job.id).where(Job.session_id == record.id)))
+    db.execute(update(Job).where(Job.session_id == record.id, Job.status.in_(("queued", "running"))).values(status="cancelled"))
+    db.delete(record)
+    db.commit()
+    for job_id in job_ids:
+        ctx.storage.delete_job(job_id)
+    ctx.storage.delete_session(record.storage_key)
+    return Response(status_code=204)

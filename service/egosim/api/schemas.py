@@ -1,0 +1,161 @@
+"""Request and response bodies of the REST API (pydantic v2). Field names follow CONTRACT §5."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_serializer
+
+from egosim.plugin import MODALITIES
+
+Modality = Literal["proprioception", "touch", "vision", "vestibular"]
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+assert set(Modality.__args__) == set(MODALITIES)  # type: ignore[attr-defined]
+
+
+class Problem(BaseModel):
+    """Every error answer: `detail` says what is wrong (a string, or a list for request-validation errors)."""
+
+    detail: str | list[Any]
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    @field_serializer("*", when_used="json-unless-none", check_fields=False)
+    def _utc(self, value: Any) -> Any:
+        # Times are stored as naive UTC; say so on the wire.
+        if isinstance(value, datetime) and value.tzinfo is None:
+            return value.replace(tzinfo=UTC).isoformat().replace("+00:00", "Z")
+        return value
+
+
+class SessionOut(_Out):
+    id: str
+    name: str
+    frames: int
+    keypoints: int = Field(description="keypoints present in at least one frame")
+    fps: float
+    format: str = Field(description="the detected or given input format")
+    age_months: float | None = None
+    content_sha256: str
+    size_bytes: int
+    created_at: datetime
+
+
+class SessionCreated(SessionOut):
+    duplicate: bool = Field(False, description="true when the same file (and import options) was uploaded before")
+
+
+class SessionList(BaseModel):
+    data: list[SessionOut]
+    count: int
+
+
+class FrameRange(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    start: int | None = Field(None, ge=0)
+    stop: int | None = Field(None, ge=1)
+
+
+class JobCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    session_id: str = Field(max_length=64)
+    embodiment: str = Field(max_length=100)
+    modalities: list[Modality] | None = Field(None, description="default: what the embodiment offers (CONTRACT §1)")
+    options: dict[str, Any] = Field(default_factory=dict, description="embodiment options (see GET /plugins)")
+    frames: FrameRange | None = Field(None, description="retarget only frames [start, stop)")
+
+
+class JobCreated(BaseModel):
+    id: str
+    status: JobStatus
+
+
+class JobOut(_Out):
+    id: str
+    status: JobStatus
+    progress: float = Field(ge=0, le=1)
+    message: str = ""
+    error: str | None = None
+    report: dict[str, Any] | None = None
+    session_id: str
+    embodiment: str
+    modalities: list[str] | None = None
+    options: dict[str, Any] = Field(default_factory=dict)
+    attempts: int
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    duration_s: float | None = None
+
+
+class JobList(BaseModel):
+    data: list[JobOut]
+    count: int
+
+
+class ArtifactOut(_Out):
+    name: str
+    size: int
+    media_type: str
+
+
+class AnnotationOut(_Out):
+    kind: str
+    label: str
+    start_s: float | None = None
+    end_s: float | None = None
+    value: float | None = None
+    data: dict[str, Any] = Field(default_factory=dict)
+
+
+class ReportOut(_Out):
+    job_id: str
+    embodiment: str
+    plugin_version: str
+    frames: int
+    mae_position_mm: float | None = None
+    mae_orientation_deg: float | None = None
+    mae_velocity_deg_per_step: float | None = None
+    position_scale: float | None = None
+    retarget_seconds: float | None = None
+    frames_per_second: float | None = None
+    flagged_frames: int | None = None
+    created_at: datetime
+
+
+class ReportList(BaseModel):
+    data: list[ReportOut]
+    count: int
+
+
+class PluginOut(BaseModel):
+    name: str
+    version: str
+    status: Literal["ok", "error", "disabled"]
+    error: str | None = None
+    modalities: list[str]
+    display_name: str | None = None
+    description: str | None = None
+    resizable: bool | None = None
+    distribution: str | None = None
+    default_options: dict[str, Any] | None = None
+
+
+class Check(BaseModel):
+    ok: bool
+    detail: str
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "unavailable"]
+    checks: dict[str, Check]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str

@@ -1,0 +1,1 @@
+"""Example third-party egosim embodiment: a stick figure (see README.md)."""

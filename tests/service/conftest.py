@@ -1,0 +1,253 @@
+"""Fixtures for the service tests: a real uvicorn server on a free port, lab keys, sample sessions, and the
+machine's real PostgreSQL and Redis (skipped with a reason when they are not reachable)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+from egosim.calibration import BodyCalibration
+from egosim.session import save_session
+from egosim.settings import Settings
+from egosim.testing.motions import supine_motion
+
+POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+REDIS_URL = os.environ.get("EGOSIM_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+
+
+def unavailable(reason: str) -> None:
+    """Skip, unless CI says the services must be there (EGOSIM_REQUIRE_SERVICES=1): then it is a failure."""
+    if os.environ.get("EGOSIM_REQUIRE_SERVICES"):
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
+def egosim_command() -> list[str]:
+    script = Path(sys.executable).with_name("egosim")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "egosim.cli"]
+
+
+@pytest.fixture(scope="session")
+def stick_plugin() -> str:
+    from egosim import registry
+
+    if "stick" not in registry.available():
+        unavailable("the example plugin is not installed: pip install -e tests/example_plugin")
+    return "stick"
+
+
+def make_session_file(path: Path, n_frames: int = 60, seed: int = 3) -> Path:
+    save_session(supine_motion(BodyCalibration.for_age(8.0), n_frames=n_frames, fps=30.0, seed=seed), path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def session_file(tmp_path_factory) -> Path:
+    return make_session_file(tmp_path_factory.mktemp("sessions") / "supine.npz")
+
+
+@dataclass
+class Server:
+    url: str
+    settings: Settings
+    keys: dict[str, str]  # lab name -> key
+
+    def client(self, lab: str | None = "a") -> httpx.Client:
+        headers = {"X-API-Key": self.keys[lab]} if lab else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=60)
+
+    def new_key(self, lab: str) -> str:
+        from egosim.db.engine import Database
+        from egosim.db.keys import create_key
+
+        db = Database(self.settings.resolved_database_url)
+        with db.session() as s:
+            key = create_key(s, lab).key
+        db.dispose()
+        return key
+
+
+def start_server(settings: Settings) -> Iterator[Server]:
+    from egosim.api import create_app
+    from egosim.server_cli import LocalServer
+
+    with LocalServer(create_app(settings)) as local:
+        server = Server(local.url, settings, {})
+        run = uuid.uuid4().hex[:8]
+        server.keys = {"a": server.new_key(f"lab-a-{run}"), "b": server.new_key(f"lab-b-{run}")}
+        yield server
+
+
+def embedded_settings(data_dir: Path, **overrides) -> Settings:
+    values = {"data_dir": data_dir, "broker_url": None, "database_url": None, "max_upload_bytes": 4 * 1024 * 1024,
+              "heartbeat_s": 0.5, "stale_after_s": 3.0, "workers": 1}
+    values.update(overrides)
+    return Settings(**values)
+
+
+@pytest.fixture(scope="module")
+def embedded(tmp_path_factory) -> Iterator[Server]:
+    """The embedded default: SQLite under the data dir, in-process worker pool, no broker."""
+    yield from start_server(embedded_settings(tmp_path_factory.mktemp("egosim-data")))
+
+
+# -- real PostgreSQL and Redis --------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def postgres_schema_url() -> Iterator[str]:
+    """A fresh schema in the test database for this run (dropped afterwards), as an SQLAlchemy URL."""
+    import sqlalchemy as sa
+
+    try:
+        engine = sa.create_engine(POSTGRES_URL, connect_args={"connect_timeout": 3})
+        with engine.connect() as conn:
+            conn.execute(sa.text("SELECT 1"))
+    except Exception as exc:  # noqa: BLE001
+        unavailable(f"PostgreSQL not reachable at {POSTGRES_URL} ({type(exc).__name__}); set EGOSIM_TEST_POSTGRES_URL")
+    schema = f"egosim_test_{uuid.uuid4().hex[:12]}"
+    with engine.begin() as conn:
+        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
+    sep = "&" if "?" in POSTGRES_URL else "?"
+    try:
+        yield f"{POSTGRES_URL}{sep}options=-csearch_path%3D{schema}"
+    finally:
+        with engine.begin() as conn:
+            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
+        engine.dispose()
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> str:
+    import redis
+
+    try:
+        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
+    except Exception as exc:  # noqa: BLE001
+        unavailable(f"Redis not reachable at {REDIS_URL} ({type(exc).__name__}); set EGOSIM_TEST_REDIS_URL")
+    return REDIS_URL
+
+
+def wait_for_job(client: httpx.Client, job_id: str, timeout: float = 60.0, until=("succeeded", "failed", "cancelled")) -> dict:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        r = client.get(f"/api/v1/jobs/{job_id}")
+        assert r.status_code == 200, r.text
+        job = r.json()
+        if job["status"] in until:
+            return job
+        if time.monotonic() > deadline:
+            pytest.fail(f"job {job_id} still {job['status']} after {timeout} s: {job}")
+        time.sleep(0.1)
+
+
+def upload(client: httpx.Client, path: Path, **fields) -> httpx.Response:
+    with open(path, "rb") as fh:
+        return client.post("/api/v1/sessions", files={"file": (path.name, fh, "application/octet-stream")},
+                           data={k: str(v) for k, v in fields.items()})
+
+
+# Test modules cannot import this conftest under --import-mode=importlib, so helpers come as fixtures.
+@pytest.fixture(scope="session")
+def wait_job():
+    return wait_for_job
+
+
+@pytest.fixture(scope="session")
+def upload_file():
+    return upload
+
+
+@pytest.fixture(scope="session")
+def new_session_file(tmp_path_factory):
+    def make(n_frames: int = 60, seed: int = 3) -> Path:
+        return make_session_file(tmp_path_factory.mktemp("sessions") / f"supine-{n_frames}-{seed}.npz", n_frames, seed)
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def serve():
+    """`with serve(settings) as server:` runs the API for those settings on a free port."""
+    from contextlib import contextmanager
+
+    return contextmanager(start_server)
+
+
+@pytest.fixture(scope="session")
+def egosim_cli() -> list[str]:
+    return egosim_command()
+
+
+# -- the deployed topology: API over HTTP + PostgreSQL + Redis + `egosim worker` processes ---------------
+class Worker:
+    """An `egosim worker` subprocess in its own process group (SIGKILL takes its pool children too)."""
+
+    def __init__(self, command: list[str], env: dict[str, str], log: Path) -> None:
+        self.log = log
+        with open(log, "ab") as out:
+            self.proc = subprocess.Popen(
+                [*command, "worker", "--concurrency", "1", "--log-level", "INFO"],
+                env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+            )
+
+    def kill(self) -> None:
+        os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=10)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+@pytest.fixture(scope="session")
+def deployed(tmp_path_factory, postgres_schema_url, redis_url, stick_plugin, serve, egosim_cli):
+    from egosim.settings import Settings
+
+    data_dir = tmp_path_factory.mktemp("egosim-shared-data")
+    env_settings = {
+        "EGOSIM_DATA_DIR": str(data_dir),
+        "EGOSIM_DATABASE_URL": postgres_schema_url,
+        "EGOSIM_BROKER_URL": redis_url,
+        "EGOSIM_QUEUE_PREFIX": f"egosim-test-{uuid.uuid4().hex[:10]}",  # this run's own queues on the shared Redis
+        "EGOSIM_HEARTBEAT_S": "0.5",
+        "EGOSIM_STALE_AFTER_S": "4",
+    }
+    settings = Settings(**{k.removeprefix("EGOSIM_").lower(): v for k, v in env_settings.items()})
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | env_settings
+    workers: list[Worker] = []
+
+    def start_worker() -> Worker:
+        worker = Worker(egosim_cli, env, data_dir / f"worker-{len(workers)}.log")
+        workers.append(worker)
+        return worker
+
+    with serve(settings) as server:
+        server.start_worker = start_worker
+        server.workers = workers
+        try:
+            yield server
+        finally:
+            for w in workers:
+                w.stop()
+            _purge_queues(redis_url, settings)
+
+
+def _purge_queues(redis_url: str, settings) -> None:
+    import redis
+
+    client = redis.Redis.from_url(redis_url)
+    for name in (settings.queue_prefix, settings.heavy_queue):
+        client.delete(name)

@@ -1,0 +1,68 @@
+"""The embedded default survives a crash: `egosim serve` killed with SIGKILL mid-job, started again, finishes
+the job exactly once (the in-process pool re-queues jobs whose heartbeat stopped)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import time
+
+import httpx
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _serve(egosim_cli, env, port, log):
+    proc = subprocess.Popen([*egosim_cli, "serve", "--port", str(port), "--log-level", "warning"], env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
+                return proc
+        except httpx.TransportError:
+            pass
+        assert proc.poll() is None, "egosim serve exited"
+        time.sleep(0.2)
+    pytest.fail("egosim serve did not become ready")
+
+
+def test_killed_server_reruns_its_job(tmp_path, egosim_cli, stick_plugin, new_session_file, upload_file, wait_job):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | {
+        "EGOSIM_DATA_DIR": str(tmp_path / "data"), "EGOSIM_HEARTBEAT_S": "0.5", "EGOSIM_STALE_AFTER_S": "2"}
+    created = subprocess.run([*egosim_cli, "keys", "create", "--lab", "crash-lab"], env=env, capture_output=True, text=True)
+    key = created.stdout.strip().splitlines()[-1]
+    port = _free_port()
+    with open(tmp_path / "serve.log", "ab") as log:
+        first = _serve(egosim_cli, env, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"X-API-Key": key}, timeout=30) as client:
+                sid = upload_file(client, new_session_file(120, seed=8)).json()["id"]
+                job_id = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin,
+                                                           "options": {"pace": 1.0}}).json()["id"]
+                while (job := client.get(f"/api/v1/jobs/{job_id}").json())["progress"] < 0.6:
+                    assert job["status"] in ("queued", "running"), job
+                    time.sleep(0.05)
+        finally:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait(timeout=10)
+        second = _serve(egosim_cli, env, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"X-API-Key": key}, timeout=30) as client:
+                job = wait_job(client, job_id, timeout=60)
+                artifacts = {a["name"] for a in client.get(f"/api/v1/jobs/{job_id}/artifacts").json()}
+        finally:
+            second.send_signal(signal.SIGTERM)
+            second.wait(timeout=30)
+    assert job["status"] == "succeeded" and job["attempts"] == 2, (job, (tmp_path / "serve.log").read_text()[-2000:])
+    assert artifacts == {"report.json", "streams.mcap"}
+    assert job["report"]["streams"]["/keypoints/input"] == 120

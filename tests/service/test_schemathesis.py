@@ -1,0 +1,59 @@
+"""Property-based API testing against the committed OpenAPI document: no 5xx, responses match the schema.
+
+Half of the generated requests get the ids of real objects of the caller's lab, so the success answers (job,
+artifact list, file download) are checked against the schema too, not only the 404s of random ids.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+
+schemathesis = pytest.importorskip("schemathesis", reason="pip install schemathesis (in the test extra)")
+from hypothesis import HealthCheck, settings  # noqa: E402
+from schemathesis.checks import not_a_server_error  # noqa: E402
+from schemathesis.specs.openapi.checks import (  # noqa: E402
+    content_type_conformance,
+    response_headers_conformance,
+    response_schema_conformance,
+    status_code_conformance,
+)
+
+SPEC = Path(__file__).resolve().parents[2] / "openapi.json"
+schema = schemathesis.openapi.from_path(str(SPEC))
+CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_headers_conformance,
+          response_schema_conformance]
+_turn = itertools.count()
+
+
+@pytest.fixture(scope="module")
+def real_objects(request):
+    """Per backend: a session and a job of lab "a" (the job has finished on the embedded backend)."""
+    made: dict[str, dict[str, str]] = {}
+
+    def get(backend: str, server) -> dict[str, str]:  # noqa: ANN001
+        if backend not in made:
+            session_file = request.getfixturevalue("session_file")
+            upload = request.getfixturevalue("upload_file")
+            with server.client() as client:
+                sid = upload(client, session_file).json()["id"]
+                job = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "stick"}).json()["id"]
+                if backend == "embedded":
+                    request.getfixturevalue("wait_job")(client, job)
+            made[backend] = {"session_id": sid, "job_id": job, "name": "report.json"}
+        return made[backend]
+
+    return get
+
+
+@pytest.mark.parametrize("backend", ["embedded", "deployed"])  # SQLite + pool; PostgreSQL + Celery/Redis
+@schema.parametrize()
+@settings(max_examples=10, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+def test_api_never_fails_on_generated_requests(case, backend, request, real_objects, stick_plugin):
+    server = request.getfixturevalue(backend)
+    if case.path_parameters and case.method.upper() != "DELETE" and next(_turn) % 2 == 0:
+        real = real_objects(backend, server)
+        case.path_parameters = {k: real.get(k, v) for k, v in case.path_parameters.items()}
+    case.call_and_validate(base_url=server.url, headers={"X-API-Key": server.keys["a"]}, checks=CHECKS)

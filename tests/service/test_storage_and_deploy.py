@@ -1,0 +1,51 @@
+"""Local storage never builds paths from client names and publishes a job's files in one rename; the compose
+file describes the deployed topology (Docker cannot run here, so its shape is checked)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from egosim.jobs.storage import LocalStorage, media_type
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_unsafe_names_and_ids_are_refused(tmp_path):
+    storage = LocalStorage(tmp_path)
+    for bad in ("../x", "..", "a/b", ".hidden", "", "x" * 300):
+        with pytest.raises(ValueError):
+            storage.artifact_path("0" * 32, bad)
+    for bad in ("../../etc", "0" * 31, "Z" * 32):
+        with pytest.raises(ValueError):
+            storage.job_workspace(bad)
+    with pytest.raises(ValueError):
+        storage.session_path("../sessions/x.npz/../../../etc/passwd")
+
+
+def test_commit_is_all_or_nothing_and_repeatable(tmp_path):
+    storage = LocalStorage(tmp_path)
+    job = "a" * 32
+    first = storage.job_workspace(job)
+    (first / "report.json").write_text("{}")
+    storage.commit_job(job, first)
+    second = storage.job_workspace(job)  # a retried attempt publishes over the first one
+    (second / "report.json").write_text('{"n": 2}')
+    (second / "streams.mcap").write_bytes(b"x")
+    storage.commit_job(job, second)
+    assert sorted(storage.list_artifacts(job)) == [("report.json", 8), ("streams.mcap", 1)]
+    storage.delete_job(job)
+    assert storage.list_artifacts(job) == [] and not list((tmp_path / "work").iterdir())
+    assert media_type("streams.mcap") == "application/x-mcap" and media_type("report.json") == "application/json"
+
+
+def test_compose_has_the_topology_with_health_checks():
+    yaml = pytest.importorskip("yaml")
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    services = compose["services"]
+    assert {"api", "worker", "redis", "postgres"} <= set(services)
+    assert all("healthcheck" in services[name] for name in ("api", "worker", "redis", "postgres"))
+    assert services["api"]["command"][:2] == ["egosim", "serve"] and services["worker"]["command"][:2] == ["egosim", "worker"]
+    env = (ROOT / ".env.example").read_text()
+    for setting in ("EGOSIM_MAX_UPLOAD_BYTES", "EGOSIM_STALE_AFTER_S", "POSTGRES_PASSWORD"):
+        assert setting in env
