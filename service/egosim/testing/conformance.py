@@ -64,33 +64,37 @@ class EmbodimentConformance:
 
     # -- fixtures ---------------------------------------------------------------------------------------
     @pytest.fixture(scope="class")
-    def info(self):
+    @classmethod
+    def info(cls):
         from egosim import registry
 
-        if not self.plugin_name:
+        if not cls.plugin_name:
             pytest.fail("set plugin_name on your EmbodimentConformance subclass")
         registry.refresh()
-        return registry.get(self.plugin_name)
+        return registry.get(cls.plugin_name)
 
     @pytest.fixture(scope="class")
-    def session(self):
-        return conformance_session(self.frames)
+    @classmethod
+    def session(cls):
+        return conformance_session(cls.frames)
 
     @pytest.fixture(scope="class")
-    def job(self, info, session, tmp_path_factory):
+    @classmethod
+    def job(cls, info, session, tmp_path_factory):
         from egosim.pipeline import run_retarget
 
-        out = tmp_path_factory.mktemp(f"conformance-{self.plugin_name}")
-        report = run_retarget(session, self.plugin_name, out, modalities=self.modalities, options=self.options)
+        out = tmp_path_factory.mktemp(f"conformance-{cls.plugin_name}")
+        report = run_retarget(session, cls.plugin_name, out, modalities=cls.modalities, options=cls.options)
         return report, out
 
     @pytest.fixture(scope="class")
-    def retargeted(self, info, session):
+    @classmethod
+    def retargeted(cls, info, session):
         from egosim.calibration import calibrate
         from egosim.plugin import Motion
 
         def run():
-            body = info.manifest.load()(calibrate(session), self.options)
+            body = info.manifest.load()(calibrate(session), cls.options)
             try:
                 motion = Motion(session.positions, session.confidence, session.timestamps, session.fps, session.names)
                 return body.retarget(motion)
