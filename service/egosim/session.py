@@ -14,9 +14,10 @@ import hashlib
 import json
 import os
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from egosim.keypoints import BODY_25
 FORMAT_TAG = "egosim-session-v1"
 #: Sessions longer than this are refused: a guard against huge or corrupt frame counts (~5.5 h at 100 Hz).
 MAX_FRAMES = 2_000_000
+T_ = TypeVar("T_")
 
 
 @dataclass
@@ -186,28 +188,51 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return digest.hexdigest()
 
 
-def save_session(session: Session, path: str | os.PathLike[str]) -> None:
-    """Write the canonical `.npz` session file (written to a temporary name, then renamed)."""
-    path = Path(path)
-    meta = {
-        "format": FORMAT_TAG,
+def session_meta(session: Session | Session2D, tag: str) -> dict[str, Any]:
+    """The JSON `meta` record both canonical file forms carry."""
+    return {
+        "format": tag,
         "fps": session.fps,
         "source_format": session.source_format,
         "subject": session.subject.__dict__,
         "provenance": session.provenance,
         "notes": session.notes,
     }
+
+
+def write_npz(path: str | os.PathLike[str], meta: dict[str, Any], **arrays: np.ndarray) -> None:
+    """Write arrays + a JSON meta record to `.npz` under a temporary name, then rename into place."""
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as fh:
-        np.savez_compressed(
-            fh,
-            positions=session.positions,
-            confidence=session.confidence,
-            timestamps=session.timestamps,
-            names=np.array(session.names),
-            meta=np.array(json.dumps(meta)),
-        )
+        np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
     os.replace(tmp, path)
+
+
+def read_npz(path: str | os.PathLike[str], tag: str, build: Callable[[Any, dict[str, Any]], T_]) -> T_:
+    """Open a canonical `.npz`, check its format tag and `build(arrays, meta)`; any failure is an InputError."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta.get("format") != tag:
+                raise InputError(f"{path}: not an {tag} file (format tag {meta.get('format')!r})")
+            return build(data, meta)
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the egosim session file ({exc}); re-create it with egosim import") from exc
+
+
+def save_session(session: Session, path: str | os.PathLike[str]) -> None:
+    """Write the canonical `.npz` session file."""
+    write_npz(
+        path,
+        session_meta(session, FORMAT_TAG),
+        positions=session.positions,
+        confidence=session.confidence,
+        timestamps=session.timestamps,
+        names=np.array(session.names),
+    )
 
 
 def is_canonical_file(path: str | os.PathLike[str]) -> bool:
@@ -220,23 +245,18 @@ def is_canonical_file(path: str | os.PathLike[str]) -> bool:
 
 def load_session(path: str | os.PathLike[str]) -> Session:
     """Read a canonical session file written by `save_session`."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta.get("format") != FORMAT_TAG:
-                raise InputError(f"{path}: not an egosim session file (format tag {meta.get('format')!r})")
-            return Session(
-                positions=data["positions"],
-                confidence=data["confidence"],
-                timestamps=data["timestamps"],
-                fps=float(meta["fps"]),
-                names=tuple(str(n) for n in data["names"]),
-                source_format=meta.get("source_format", "egosim"),
-                subject=Subject(**meta.get("subject", {})),
-                provenance=meta.get("provenance", {}),
-                notes=meta.get("notes", []),
-            )
-    except InputError:
-        raise
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the egosim session file ({exc}); re-create it with egosim import") from exc
+
+    def build(data: Any, meta: dict[str, Any]) -> Session:
+        return Session(
+            positions=data["positions"],
+            confidence=data["confidence"],
+            timestamps=data["timestamps"],
+            fps=float(meta["fps"]),
+            names=tuple(str(n) for n in data["names"]),
+            source_format=meta.get("source_format", "egosim"),
+            subject=Subject(**meta.get("subject", {})),
+            provenance=meta.get("provenance", {}),
+            notes=meta.get("notes", []),
+        )
+
+    return read_npz(path, FORMAT_TAG, build)
