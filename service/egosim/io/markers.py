@@ -193,6 +193,12 @@ def map_named_points(
                 break
     if d == 3:
         _hip_centres(lookup, values, conf, out, out_conf, used, names)
+    # Pose2Sim / BODY_25B marker sets call the upper neck "Neck" (with a "Head" point above it); the BODY_25
+    # Neck sits on the shoulder line, so `finalize` derives it from the shoulders instead.
+    if "Neck" in used and "Neck" not in user and "head" in lookup and {"RShoulder", "LShoulder"} <= set(used):
+        out[:, INDEX["Neck"]] = np.nan
+        out_conf[:, INDEX["Neck"]] = 0.0
+        used["Neck"] = ["midpoint of RShoulder and LShoulder (the file's Neck is an upper-neck point)"]
     if not used:
         shown = ", ".join(str(n) for n in list(names)[:6]) + (", ..." if m > 6 else "")
         raise InputError(
