@@ -66,19 +66,19 @@ def pybullet_urdf_text(files: ModelFiles) -> str:
     text = files.urdf.read_text()
     out: list[str] = []
     in_collision = False
+
+    def swap(match: re.Match[str]) -> str:
+        name = match.group(1)
+        vhacd = files.meshes / "vhacd" / f"{name}_vhacd.obj"
+        if in_collision and vhacd.exists():
+            return f'filename="{vhacd}"'
+        return f'filename="{files.meshes / "visual" / (name + ".obj")}"'
+
     for line in text.splitlines(keepends=True):
         if "<collision" in line:
             in_collision = True
         elif "</collision>" in line:
             in_collision = False
-
-        def swap(match: re.Match[str]) -> str:
-            name = match.group(1)
-            vhacd = files.meshes / "vhacd" / f"{name}_vhacd.obj"
-            if in_collision and vhacd.exists():
-                return f'filename="{vhacd}"'
-            return f'filename="{files.meshes / "visual" / (name + ".obj")}"'
-
         out.append(_MESH.sub(swap, line))
     return "".join(out)
 

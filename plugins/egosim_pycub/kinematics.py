@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-
 from egosim.keypoints import BODY_25, INDEX
 
 SIDES = ("l", "r")
@@ -26,7 +25,15 @@ CHAINS: dict[str, tuple[str, ...]] = {
     **{
         f"{s}_arm": tuple(
             f"{s}_{j}"
-            for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch", "wrist_yaw")
+            for j in (
+                "shoulder_pitch",
+                "shoulder_roll",
+                "shoulder_yaw",
+                "elbow",
+                "wrist_prosup",
+                "wrist_pitch",
+                "wrist_yaw",
+            )
         )
         for s in SIDES
     },
@@ -114,11 +121,11 @@ class IcubKinematics:
         return placement.translation.copy(), placement.rotation @ axis_local
 
     def _local_axis(self, jid: int) -> np.ndarray:
-        q = pin.neutral(self.model)
-        data = self.model.createData()
-        pin.computeJointJacobians(self.model, data, q)
+        if not hasattr(self, "_axis_data"):  # joint Jacobians at the zero pose, computed once
+            self._axis_data = self.model.createData()
+            pin.computeJointJacobians(self.model, self._axis_data, pin.neutral(self.model))
         idx_v = self.model.joints[jid].idx_v
-        jac = pin.getJointJacobian(self.model, data, jid, pin.ReferenceFrame.LOCAL)
+        jac = pin.getJointJacobian(self.model, self._axis_data, jid, pin.ReferenceFrame.LOCAL)
         return jac[3:, idx_v].copy()
 
     def _add_keypoint_frames(self) -> None:

@@ -1,0 +1,250 @@
+"""Benchmark of the pycub plugin: accuracy and speed of geometric retargeting vs PyBullet's own IK, replay speed.
+
+    .venv/bin/python bench/bench_pycub.py [--frames N] [--replay-frames N] [--json OUT]
+
+Datasets: the bundled synthetic infant session (service/egosim/samples/synthetic_infant.npz, noisy input) and the
+Pose2Sim demo TRC (../shared/data/pose2sim_demo, real adult, read with egosim.io.read_input). Accuracy is
+CONTRACT §4 (`egosim.metrics.evaluate(..., scale_to_reference=True)`). The baseline is PyBullet's
+`calculateInverseKinematics2` on the same robot, same root pose (the analytic pelvis frame) and the same
+hip-to-neck-scaled targets (wrists, elbows, knees, ankles, eyes), warm-started from the previous frame, in the same
+process. Results: docs/benchmarks/pycub.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from egosim.calibration import calibrate
+from egosim.keypoints import INDEX
+from egosim.metrics import evaluate
+from egosim.plugin import Motion
+from egosim.session import Session, load_session
+from scipy.spatial.transform import Rotation
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("EGOSIM_SHARED", ROOT.parent / "shared"))
+SYNTHETIC = ROOT / "service" / "egosim" / "samples" / "synthetic_infant.npz"
+POSE2SIM = (
+    SHARED / "data/pose2sim_demo/S00_Demo_Session/S00_P00_SingleParticipant/S00_P00_T01_BalancingTrial/pose-3d"
+    / "S00_P00_T01_BalancingTrial_0-100_filt_butterworth.trc"
+)  # fmt: skip
+#: BODY_25 keypoint -> PyBullet link whose origin sits on (or next to) the same joint centre
+IK_LINKS = {
+    "LWrist": "l_wrist_1", "RWrist": "r_wrist_1", "LElbow": "l_elbow_1", "RElbow": "r_elbow_1",
+    "LKnee": "l_lower_leg", "RKnee": "r_lower_leg", "LAnkle": "l_ankle_1", "RAnkle": "r_ankle_1",
+    "LEye": "l_eye", "REye": "r_eye",
+}  # fmt: skip
+
+
+def load_datasets(max_frames: int | None) -> dict[str, Session]:
+    from egosim.io import read_input
+
+    out: dict[str, Session] = {}
+    if SYNTHETIC.exists():
+        out["synthetic_infant"] = load_session(SYNTHETIC).slice(0, max_frames)
+    else:
+        print(f"skip synthetic infant: {SYNTHETIC} not found")
+    if POSE2SIM.exists():
+        demo = read_input(POSE2SIM)
+        out["pose2sim_demo"] = demo
+        # BODY_25B has no BODY_25 Neck: Pose2Sim's "Neck" marker is the upper neck. The CONTRACT lets Neck be
+        # the shoulder midpoint; this variant shows how much the hip-to-neck scale depends on that choice.
+        derived = demo.slice(None, None)
+        derived.positions[:, INDEX["Neck"]] = 0.5 * (
+            derived.positions[:, INDEX["LShoulder"]] + derived.positions[:, INDEX["RShoulder"]]
+        )
+        out["pose2sim_demo_neck_from_shoulders"] = derived
+    else:
+        print(f"skip pose2sim demo: {POSE2SIM} not found")
+    return out
+
+
+def accuracy(session: Session, keypoints: np.ndarray, joints: np.ndarray, kin) -> dict:
+    acc = evaluate(session.positions, keypoints, reference_confidence=session.confidence, scale_to_reference=True)
+    lo, hi = kin.joints.lower, kin.joints.upper
+    return {
+        "mae_position_mm": round(acc.mae_position_mm, 2),
+        "mae_orientation_deg": round(acc.mae_orientation_deg, 3),
+        "mae_velocity_deg_per_step": round(acc.mae_velocity_deg_per_step, 3),
+        "position_scale": round(acc.position_scale, 4),
+        "joint_values_outside_limits": int(np.sum((joints < lo - 1e-9) | (joints > hi + 1e-9))),
+        "per_keypoint_mae_mm": {k: round(v, 1) for k, v in acc.per_keypoint_mae_mm.items()},
+    }
+
+
+def run_ours(session: Session, options: dict | None = None) -> tuple[dict, object, object]:
+    from egosim_pycub.runtime import PyCubEmbodiment
+
+    body = PyCubEmbodiment(calibrate(session), options or {})
+    motion = Motion(session.positions, session.confidence, session.timestamps, session.fps, session.names)
+    t0 = time.perf_counter()
+    r = body.retarget(motion)
+    seconds = time.perf_counter() - t0
+    result = accuracy(session, r.keypoints, r.joint_positions, body.kin)
+    result.update({
+        "frames": session.n_frames, "retarget_seconds": round(seconds, 2),
+        "frames_per_second": round(session.n_frames / seconds, 1),
+        "frames_with_limit_hits": r.details["frames_with_limit_hits"],
+    })  # fmt: skip
+    return result, r, body
+
+
+def run_pybullet_ik(session: Session, body, null_space: bool) -> dict:
+    """PyBullet calculateInverseKinematics2 towards the hip-to-neck-scaled targets, same root as our initialiser.
+
+    With `null_space`, PyBullet gets the joint limits, ranges and rest pose (its null-space IK); without, plain
+    damped least squares that ignores limits (then also scored after clipping to the limits)."""
+    import pybullet as pb
+    from egosim_pycub import data
+    from egosim_pycub.analytic import AnalyticSolver
+    from egosim_pycub.retarget import hip_neck_scale
+
+    kin = body.kin
+    client = pb.connect(pb.DIRECT)
+    urdf = data.write_pybullet_urdf(body.files)
+    robot = pb.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
+    link, movable, lower, upper = {}, [], [], []
+    for i in range(pb.getNumJoints(robot, physicsClientId=client)):
+        info = pb.getJointInfo(robot, i, physicsClientId=client)
+        link[info[12].decode()] = i
+        if info[2] != pb.JOINT_FIXED:
+            movable.append((info[1].decode(), i))
+            lower.append(info[8])
+            upper.append(info[9])
+    order = [name for name, _ in movable]
+    body_cols = [order.index(j) for j in kin.joints.names]
+    valid = np.isfinite(session.positions).all(-1) & (session.confidence > 0)
+    scale, _ = hip_neck_scale(kin, session.positions, valid)
+    solver = AnalyticSolver(kin)
+    effectors = [link[IK_LINKS[k]] for k in IK_LINKS]
+    rest = [0.0] * len(order)
+    ranges = [u - lo for lo, u in zip(lower, upper)]
+    n = session.n_frames
+    joints = np.zeros((n, len(kin.joints.names)))
+    rots, poss = np.zeros((n, 3, 3)), np.zeros((n, 3))
+    rot_prev, q_prev = np.eye(3), np.zeros(len(order))
+    mid_prev = np.zeros(3)
+    t_ik = 0.0
+    midhip_local = kin.zero_keypoints["MidHip"]
+    for t in range(n):
+        kp = np.where(valid[t][:, None], session.positions[t], np.nan)
+        rot = solver.root_rotation(kp)
+        rot = rot_prev if rot is None else rot
+        mid = kp[INDEX["MidHip"]]
+        if not np.isfinite(mid).all():  # same fallbacks as the plugin: hip midpoint, else the previous frame's
+            mid = 0.5 * (kp[INDEX["LHip"]] + kp[INDEX["RHip"]])
+        if not np.isfinite(mid).all():
+            mid = mid_prev
+        mid_prev = mid
+        root_pos = mid - rot @ midhip_local
+        pb.resetBasePositionAndOrientation(
+            robot, root_pos.tolist(), Rotation.from_matrix(rot).as_quat().tolist(), physicsClientId=client
+        )
+        for (_, jid), value in zip(movable, q_prev):
+            pb.resetJointState(robot, jid, float(value), physicsClientId=client)
+        ids, targets = [], []
+        for name, eff in zip(IK_LINKS, effectors):
+            if np.isfinite(kp[INDEX[name]]).all():
+                ids.append(eff)
+                targets.append((mid + (kp[INDEX[name]] - mid) / scale).tolist())
+        t0 = time.perf_counter()
+        limits = (
+            {"lowerLimits": lower, "upperLimits": upper, "jointRanges": ranges, "restPoses": rest} if null_space else {}
+        )
+        sol = pb.calculateInverseKinematics2(
+            robot, ids, targets, maxNumIterations=50, residualThreshold=1e-4, physicsClientId=client, **limits
+        )
+        t_ik += time.perf_counter() - t0
+        q_prev = np.array(sol)
+        joints[t] = q_prev[body_cols]
+        rots[t], poss[t], rot_prev = rot, root_pos, rot
+    pb.disconnect(client)
+    urdf.unlink()
+    urdf.parent.rmdir()
+    keypoints = kin.trajectory_keypoints(joints, rots, poss)
+    result = accuracy(session, keypoints, joints, kin)
+    result.update({"frames": n, "ik_seconds": round(t_ik, 2), "frames_per_second": round(n / t_ik, 1)})
+    clipped = np.clip(joints, kin.joints.lower, kin.joints.upper)
+    result["clipped_to_limits"] = {
+        k: v for k, v in accuracy(session, kin.trajectory_keypoints(clipped, rots, poss), clipped, kin).items()
+        if k in ("mae_position_mm", "mae_orientation_deg")
+    }  # fmt: skip
+    return result
+
+
+def run_replay(body, retargeted, frames: int, modalities: list[str]) -> dict:
+    from egosim.plugin import Retargeted
+    from egosim.streams import McapSink
+
+    cut = Retargeted(
+        keypoints=retargeted.keypoints[:frames], joint_names=retargeted.joint_names,
+        joint_positions=retargeted.joint_positions[:frames], root_poses=retargeted.root_poses[:frames],
+        limit_hits=retargeted.limit_hits[:frames],
+        state={**retargeted.state, "timestamps": retargeted.state["timestamps"][:frames]},
+    )  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        with McapSink(Path(tmp) / "streams.mcap") as sink:
+            details = body.replay(cut, modalities, sink)
+        seconds = time.perf_counter() - t0
+    keep = (
+        "tracking_error_deg_mean",
+        "touch_frames",
+        "active_taxels_max",
+        "simulation_seconds",
+        "skin_seconds",
+        "vision_seconds",
+    )
+    return {"frames": frames, "modalities": modalities, "seconds": round(seconds, 2),
+            "frames_per_second": round(frames / seconds, 1), **{k: details[k] for k in keep if k in details}}  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=None, help="limit the synthetic session to its first N frames")
+    parser.add_argument("--replay-frames", type=int, default=150)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    results: dict = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count()}
+    replay_source = None
+    for name, session in load_datasets(args.frames).items():
+        ours, retargeted, body = run_ours(session)
+        directions_only, _, _ = run_ours(session, {"position_weight": 0.0})
+        results[name] = {
+            "ours": ours,
+            "ours_directions_only": directions_only,
+            "pybullet_ik_null_space": run_pybullet_ik(session, body, null_space=True),
+            "pybullet_ik_plain": run_pybullet_ik(session, body, null_space=False),
+        }
+        print(name, json.dumps({k: {m: v[m] for m in ("mae_position_mm", "mae_orientation_deg", "frames_per_second", "joint_values_outside_limits")}
+                                for k, v in results[name].items()}))  # fmt: skip
+        if replay_source is None or name == "synthetic_infant":
+            if replay_source is not None:
+                replay_source[0].close()
+            replay_source = (body, retargeted)
+        else:
+            body.close()
+    if replay_source is not None:
+        body, retargeted = replay_source
+        frames = min(args.replay_frames, len(retargeted.joint_positions))
+        results["replay"] = [
+            run_replay(body, retargeted, frames, ["proprioception"]),
+            run_replay(body, retargeted, frames, ["proprioception", "touch"]),
+            run_replay(body, retargeted, frames, ["proprioception", "touch", "vision", "vestibular"]),
+        ]
+        body.close()
+        for r in results["replay"]:
+            print("replay", json.dumps(r))
+    results["load_average_end"] = os.getloadavg()
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,271 @@
+"""PyBullet (DIRECT) replay of a retargeted iCub trajectory: position control at the session rate, skin, eyes, IMU.
+
+The base follows the retargeted root pose kinematically (reset every frame; pyCub's robot is fixed-base too);
+every movable joint is position-controlled towards its target with the URDF's force limits (fingers held at 0,
+eyes at 0 or fixating). Each session frame runs `physics_hz / fps` physics steps, then the sensors are read.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+from egosim.plugin import Progress, Retargeted, StreamSink
+from scipy.spatial.transform import Rotation
+
+from . import data
+from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
+from .skin import Skin
+from .vision import EyeCameras, anaglyph
+
+FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
+_SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+class Replayer:
+    """One PyBullet DIRECT client with the iCub loaded; `run` replays one retargeted trajectory."""
+
+    def __init__(self, files: data.ModelFiles, kin: IcubKinematics, options: Mapping[str, Any]) -> None:
+        self.files, self.kin, self.options = files, kin, dict(options)
+        self.client = pb.connect(pb.DIRECT)
+        self._urdf_dir = data.write_pybullet_urdf(files).parent
+        self.robot = pb.loadURDF(
+            str(self._urdf_dir / "icub_full_pybullet.urdf"), useFixedBase=True, physicsClientId=self.client
+        )
+        pb.setGravity(*GRAVITY, physicsClientId=self.client)
+        self.link_index = {"root_link": -1}
+        self.joint_index: dict[str, int] = {}
+        self.movable: list[int] = []
+        self.max_force: list[float] = []
+        self.limits: dict[str, tuple[float, float]] = {}
+        for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client)):
+            info = pb.getJointInfo(self.robot, i, physicsClientId=self.client)
+            name, link = info[1].decode(), info[12].decode()
+            self.link_index[link] = i
+            self.joint_index[name] = i
+            if info[2] != pb.JOINT_FIXED:
+                self.movable.append(i)
+                self.max_force.append(float(info[10]))
+                self.limits[name] = (float(info[8]), float(info[9]))
+        self.body_ids = [self.joint_index[j] for j in BODY_JOINTS]
+        self.tf_links = [n for n in self.link_index if not any(s in n for s in _SKIP_TF)]
+        self.floor: int | None = None
+
+    # -- scene ---------------------------------------------------------------------------------------------
+    def _add_floor(self, height: float) -> int:
+        c = self.client
+        half = [5.0, 5.0, 0.01]
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.6, 1], physicsClientId=c)
+        return pb.createMultiBody(0, shape, visual, [0, 0, height - half[2]], physicsClientId=c)
+
+    def _floor_height(self, retargeted: Retargeted) -> float:
+        """Where the floor goes: the 5th percentile over frames of the robot's lowest surface point.
+
+        The robot is bigger than the infant (it cannot be resized) but stands on the infant's hips, so the floor
+        under the input would cut through it; instead it touches the robot's lowest mesh point in most frames.
+        """
+        if self.options["floor_height"] is not None:
+            return float(self.options["floor_height"])
+        c = self.client
+        n = len(retargeted.joint_positions)
+        probe_z = float(np.nanmin(retargeted.keypoints[..., 2])) - 2.0
+        probe = self._add_floor(probe_z)
+        lowest = []
+        for t in np.unique(np.linspace(0, n - 1, min(n, 60)).round().astype(int)):
+            self._set_pose(retargeted.root_poses[t], retargeted.joint_positions[t])
+            points = pb.getClosestPoints(self.robot, probe, distance=10.0, physicsClientId=c)
+            if points:
+                lowest.append(min(p[5][2] for p in points))
+        pb.removeBody(probe, physicsClientId=c)
+        if not lowest:
+            return float(np.nanmin(retargeted.keypoints[..., 2]))
+        return float(np.percentile(lowest, 5) - 0.002)
+
+    def _set_pose(self, root: np.ndarray, q: np.ndarray, eyes: np.ndarray | None = None) -> None:
+        c = self.client
+        pb.resetBasePositionAndOrientation(
+            self.robot, root[:3].tolist(), root[[4, 5, 6, 3]].tolist(), physicsClientId=c
+        )
+        for jid, value in zip(self.body_ids, q):
+            pb.resetJointState(self.robot, jid, float(value), physicsClientId=c)
+        if eyes is not None:
+            for name, value in zip(EYE_JOINTS, eyes):
+                pb.resetJointState(self.robot, self.joint_index[name], float(value), physicsClientId=c)
+
+    def _targets(self, q: np.ndarray) -> list[float]:
+        target = dict.fromkeys(self.movable, 0.0)
+        for jid, value in zip(self.body_ids, q):
+            target[jid] = float(value)
+        for name in EYE_JOINTS:  # eyes hold whatever fixation (or zero) set them to
+            jid = self.joint_index[name]
+            target[jid] = pb.getJointState(self.robot, jid, physicsClientId=self.client)[0]
+        return [target[j] for j in self.movable]
+
+    # -- replay --------------------------------------------------------------------------------------------
+    def run(
+        self, retargeted: Retargeted, modalities: Sequence[str], sink: StreamSink, progress: Progress
+    ) -> dict[str, Any]:
+        o, c = self.options, self.client
+        ts = np.asarray(retargeted.state.get("timestamps"), dtype=float)
+        fps = float(retargeted.state.get("fps", 30.0))
+        q_traj = retargeted.joint_positions
+        roots = retargeted.root_poses
+        n = len(q_traj)
+        if ts.shape != (n,):
+            ts = np.arange(n) / fps
+        substeps = max(1, int(round(float(o["physics_hz"]) / fps)))
+        pb.setTimeStep(1.0 / (fps * substeps), physicsClientId=c)
+        want = set(modalities)
+        floor_h = None
+        if o["floor"]:
+            floor_h = self._floor_height(retargeted)
+            if self.floor is not None:
+                pb.removeBody(self.floor, physicsClientId=c)
+            self.floor = self._add_floor(floor_h)
+        self._set_pose(roots[0], q_traj[0], eyes=np.zeros(len(EYE_JOINTS)))
+        skin = None
+        if "touch" in want:
+            skin = Skin(pb, c, self.robot, self.link_index, self.files.skin_clouds, float(o["skin_radius"]),
+                        bool(o["self_touch_only"]), other_bodies=(self.floor,) if self.floor is not None else ())  # fmt: skip
+        cams = None
+        if "vision" in want or o["fixate"] != "none":
+            cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
+                              int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits)  # fmt: skip
+        fix_link = FIXATE_LINK.get(o["fixate"])
+        anaglyph_at = int(o["anaglyph_frame"]) if int(o["anaglyph_frame"]) >= 0 else n // 2
+        anaglyph_at = min(anaglyph_at, n - 1)
+        slices = skin.part_slices() if skin else {}
+        gains = [float(o["position_gain"])] * len(self.movable)
+        stats = {"tracking_error_deg": [], "touch_frames": 0, "active_taxels_max": 0, "hand_visible_frames": 0}
+        touch_parts: dict[str, int] = {}
+        head_poses = []
+        t_sim = t_skin = t_vis = 0.0
+        for t in range(n):
+            t_ns = int(round(ts[t] * 1e9))
+            t0 = time.perf_counter()
+            pb.resetBasePositionAndOrientation(
+                self.robot, roots[t, :3].tolist(), roots[t, [4, 5, 6, 3]].tolist(), physicsClientId=c
+            )
+            if cams is not None and fix_link is not None:
+                hand = np.array(
+                    pb.getLinkState(
+                        self.robot, self.link_index[fix_link], computeForwardKinematics=1, physicsClientId=c
+                    )[0]
+                )
+                cams.fixate(hand)
+            pb.setJointMotorControlArray(self.robot, self.movable, pb.POSITION_CONTROL, targetPositions=self._targets(q_traj[t]),
+                                         forces=self.max_force, positionGains=gains, physicsClientId=c)  # fmt: skip
+            for _ in range(substeps):
+                pb.stepSimulation(physicsClientId=c)
+            t1 = time.perf_counter()
+            t_sim += t1 - t0
+            states = pb.getJointStates(self.robot, self.body_ids, physicsClientId=c)
+            pos = np.array([s[0] for s in states])
+            stats["tracking_error_deg"].append(float(np.degrees(np.abs(pos - q_traj[t])).mean()))
+            link_states = pb.getLinkStates(self.robot, [self.link_index[k] for k in self.tf_links[1:]],
+                                           computeForwardKinematics=1, physicsClientId=c)  # fmt: skip
+            base = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
+            trans = np.array([base[0]] + [s[4] for s in link_states])
+            quat_xyzw = np.array([base[1]] + [s[5] for s in link_states])
+            sink.write_transforms(
+                t_ns, ["world"] * len(self.tf_links), self.tf_links, trans, quat_xyzw[:, [3, 0, 1, 2]]
+            )
+            head_poses.append((trans[self.tf_links.index("head")], quat_xyzw[self.tf_links.index("head")]))
+            if "proprioception" in want:
+                vel = np.array([s[1] for s in states])
+                torque = np.array([s[3] for s in states])
+                sink.write_joint_states("/proprioception/joints", t_ns, list(BODY_JOINTS), pos, vel, torque)
+                lo = np.array([self.limits[j][0] for j in BODY_JOINTS])
+                hi = np.array([self.limits[j][1] for j in BODY_JOINTS])
+                margin = np.minimum(pos - lo, hi - pos)
+                sink.write_json(
+                    "/proprioception/limit_margin",
+                    t_ns,
+                    {"name": list(BODY_JOINTS), "margin_rad": margin.round(5).tolist()},
+                )
+            if skin is not None:
+                t2 = time.perf_counter()
+                act = skin.compute()
+                t_skin += time.perf_counter() - t2
+                totals, active = {}, {}
+                for link, sl in slices.items():
+                    part = act[sl]
+                    ids = np.flatnonzero(part)
+                    totals[link] = round(float(part.sum()), 4)
+                    if len(ids):
+                        active[link] = {"ids": ids.tolist(), "values": part[ids].round(3).tolist()}
+                        touch_parts[link] = touch_parts.get(link, 0) + 1
+                n_active = int(np.count_nonzero(act))
+                stats["touch_frames"] += n_active > 0
+                stats["active_taxels_max"] = max(stats["active_taxels_max"], n_active)
+                sink.write_json("/touch/taxels", t_ns, {"totals": totals, "active": active, "n_active": n_active})
+            if cams is not None and "vision" in want and (t % int(o["vision_every"]) == 0 or t == anaglyph_at):
+                t3 = time.perf_counter()
+                (left, seg_l), (right, _) = cams.render(0, True), cams.render(1, True)
+                t_vis += time.perf_counter() - t3
+                if fix_link is not None:
+                    hand_id = self.robot + ((self.link_index[fix_link] + 1) << 24)
+                    stats["hand_visible_frames"] += bool(np.any(seg_l == hand_id))
+                sink.write_image("/vision/left", t_ns, left, "l_eye_pupil")
+                sink.write_image("/vision/right", t_ns, right, "r_eye_pupil")
+                if t == anaglyph_at:
+                    sink.write_image("/vision/anaglyph", t_ns, anaglyph(left, right), "head")
+            if t % 25 == 0 or t == n - 1:
+                progress((t + 1) / n, f"replaying frame {t + 1}/{n}")
+        if "vestibular" in want:
+            self._write_imu(sink, ts, head_poses)
+        tracking = np.array(stats["tracking_error_deg"])
+        details: dict[str, Any] = {
+            "physics_substeps": substeps,
+            "floor_height_m": floor_h,
+            "tracking_error_deg_mean": float(tracking.mean()) if n else 0.0,
+            "tracking_error_deg_max": float(tracking.max()) if n else 0.0,
+            "simulation_seconds": round(t_sim, 3),
+        }
+        if skin is not None:
+            details.update({
+                "taxels": skin.n_taxels, "touch_frames": int(stats["touch_frames"]),
+                "active_taxels_max": int(stats["active_taxels_max"]), "touch_frames_per_part": touch_parts,
+                "skin_seconds": round(t_skin, 3), "self_touch_only": bool(o["self_touch_only"]),
+            })  # fmt: skip
+        if cams is not None and "vision" in want:
+            details.update(
+                {
+                    "vision_resolution": [int(o["vision_width"]), int(o["vision_height"])],
+                    "vision_seconds": round(t_vis, 3),
+                }
+            )
+            if fix_link is not None:
+                details["hand_visible_frames"] = int(stats["hand_visible_frames"])
+        return details
+
+    def _write_imu(self, sink: StreamSink, ts: np.ndarray, head_poses: list) -> None:
+        """Head IMU from the head link's trajectory: specific force and angular rate in the head frame."""
+        pos = np.array([p for p, _ in head_poses])
+        rot = Rotation.from_quat(np.array([q for _, q in head_poses]))
+        n = len(pos)
+        dt = np.gradient(ts) if n > 1 else np.ones(n)
+        vel = np.gradient(pos, ts, axis=0) if n > 2 else np.zeros_like(pos)
+        acc = np.gradient(vel, ts, axis=0) if n > 2 else np.zeros_like(pos)
+        gyro = np.zeros((n, 3))
+        if n > 1:
+            rel = (rot[:-1].inv() * rot[1:]).as_rotvec() / dt[:-1, None]
+            gyro[:-1], gyro[-1] = rel, rel[-1]
+        specific = rot.inv().apply(acc - GRAVITY)
+        for t in range(n):
+            sink.write_json("/vestibular/imu", int(round(ts[t] * 1e9)), {
+                "frame_id": "head", "linear_acceleration": specific[t].round(5).tolist(),
+                "angular_velocity": gyro[t].round(5).tolist(),
+            })  # fmt: skip
+
+    def close(self) -> None:
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None
+        shutil.rmtree(self._urdf_dir, ignore_errors=True)

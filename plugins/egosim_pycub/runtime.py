@@ -1,0 +1,114 @@
+"""The `pycub` embodiment: pyCub's iCub retargeted geometrically (Pinocchio) and replayed in PyBullet."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from egosim.errors import InputError
+from egosim.keypoints import INDEX
+from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from scipy.spatial.transform import Rotation
+
+from . import data
+from .kinematics import BODY_JOINTS, UNOBSERVED, IcubKinematics
+from .manifest import MANIFEST
+from .refine import Weights
+from .retarget import retarget_frames
+
+FIXATE_CHOICES = ("none", "left_hand", "right_hand")
+
+
+class PyCubEmbodiment(Embodiment):
+    manifest = MANIFEST
+
+    def __init__(self, calibration, options: Mapping[str, Any] | None = None) -> None:
+        super().__init__(calibration, options)
+        o = self.options
+        if o["fixate"] not in FIXATE_CHOICES:
+            raise InputError(f"pycub option fixate={o['fixate']!r} is not one of {FIXATE_CHOICES}")
+        for key in ("vision_width", "vision_height", "vision_every", "max_iterations"):
+            if not (isinstance(o[key], int) and o[key] > 0):
+                raise InputError(f"pycub option {key} must be a positive integer, got {o[key]!r}")
+        if not 0 <= float(o["limit_margin_deg"]) < 10:
+            raise InputError(f"pycub option limit_margin_deg must be in [0, 10), got {o['limit_margin_deg']!r}")
+        self.files = data.locate()
+        self.kin = IcubKinematics(self.files.urdf)
+        self._replayer = None
+
+    # -- retargeting -------------------------------------------------------------------------------------
+    def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:
+        o = self.options
+        positions = np.asarray(motion.positions, dtype=float)
+        valid = np.isfinite(positions).all(axis=-1) & (np.asarray(motion.confidence) > motion.min_confidence)
+        needed = ("MidHip", "Neck", "LHip", "RHip")
+        missing = [n for n in needed if not valid[:, INDEX[n]].any()]
+        if missing:
+            raise InputError(
+                f"pycub places the robot from the hips and neck, but the input never has {', '.join(missing)}; "
+                "map them (e.g. --marker-map FILE) or use an input with hip and shoulder keypoints"
+            )
+        weights = Weights(
+            smooth=float(o["smoothness_weight"]), prior=float(o["posture_weight"]), position=float(o["position_weight"])
+        )
+        margin = np.deg2rad(float(o["limit_margin_deg"]))
+        traj = retarget_frames(
+            self.kin, positions, valid, margin, weights, max_nfev=int(o["max_iterations"]), progress=progress
+        )
+        quat_xyzw = Rotation.from_matrix(traj.root_rot).as_quat()
+        root_poses = np.hstack([traj.root_pos, quat_xyzw[:, [3, 0, 1, 2]]])
+        scale = _hip_neck_ratio(positions, valid, traj.keypoints)
+        lo, hi = self.kin.joints.lower, self.kin.joints.upper
+        outside = int(np.sum((traj.joints < lo - 1e-9) | (traj.joints > hi + 1e-9)))
+        details = {
+            "method": "analytic (Paden-Kahan subproblems) + bounded least squares on Pinocchio FK (directions, trunk-normalised positions)",
+            "joints": len(BODY_JOINTS),
+            "joints_optimised": len(BODY_JOINTS) - len(UNOBSERVED),
+            "limit_margin_deg": float(o["limit_margin_deg"]),
+            "frames_with_limit_hits": int(np.count_nonzero(traj.limit_hits)),
+            "limit_hit_frames_per_joint": traj.limit_hit_joints,
+            "joint_values_outside_limits": outside,
+            "analytic_starts": traj.analytic_starts,
+            "mean_direction_cost": traj.mean_cost,
+            "hip_neck_scale": scale,
+        }
+        return Retargeted(
+            keypoints=traj.keypoints,
+            joint_names=list(BODY_JOINTS),
+            joint_positions=traj.joints,
+            root_poses=root_poses,
+            limit_hits=traj.limit_hits,
+            details=details,
+            state={"timestamps": np.asarray(motion.timestamps, float), "fps": float(motion.fps), "scale": scale},
+        )
+
+    # -- replay ------------------------------------------------------------------------------------------
+    def replay(
+        self,
+        retargeted: Retargeted,
+        modalities: Sequence[str],
+        sink: StreamSink,
+        progress: Progress = no_progress,
+    ) -> dict[str, Any]:
+        from .replay import Replayer  # PyBullet is imported only when a replay runs
+
+        if self._replayer is None:
+            self._replayer = Replayer(self.files, self.kin, self.options)
+        return self._replayer.run(retargeted, modalities, sink, progress)
+
+    def close(self) -> None:
+        if self._replayer is not None:
+            self._replayer.close()
+            self._replayer = None
+
+
+def _hip_neck_ratio(positions: np.ndarray, valid: np.ndarray, robot: np.ndarray) -> float:
+    """CONTRACT §4's s = mean‖Neck − MidHip‖ input / robot (reported; the pipeline's metrics recompute it)."""
+    n, h = INDEX["Neck"], INDEX["MidHip"]
+    both = valid[:, n] & valid[:, h]
+    if not both.any():
+        return float("nan")
+    ref = np.linalg.norm(positions[both, n] - positions[both, h], axis=-1).mean()
+    emb = np.linalg.norm(robot[both, n] - robot[both, h], axis=-1).mean()
+    return float(ref / emb)

@@ -1,0 +1,100 @@
+"""Headless binocular eye cameras from pyCub's `*_eye_pupil` links (PyBullet TinyRenderer), gaze fixation, anaglyph.
+
+pyCub's own eye view needs its Open3D window; headless we render with `getCameraImage`: the camera sits 3.5 cm
+in front of the pupil link origin (the pupil mesh is 3 cm in front of it) and looks along the pupil's gaze axis,
+with the head's up as the image up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .analytic import subproblem1, subproblem2
+
+EYES = ("l_eye_pupil", "r_eye_pupil")
+PUPIL_OFFSET = 0.035  # metres in front of the pupil link origin
+
+
+def _rotation(pb, quat) -> np.ndarray:
+    return np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
+class EyeCameras:
+    """Renders both eyes of a PyBullet robot; `fixate(target)` turns eyes_tilt and the two pans towards a point."""
+
+    def __init__(self, pb, client: int, robot: int, link_index: dict[str, int], joint_index: dict[str, int],
+                 width: int, height: int, fov_deg: float, limits: dict[str, tuple[float, float]]) -> None:  # fmt: skip
+        self.pb, self.client, self.robot = pb, client, robot
+        self.links = [link_index[e] for e in EYES]
+        self.joint_index = joint_index
+        self.width, self.height = width, height
+        self.projection = pb.computeProjectionMatrixFOV(fov_deg, width / height, 0.01, 5.0, physicsClientId=client)
+        self.limits = limits
+        # Gaze and up axes in the pupil's own frame, read at the current (zero) pose: forward = root -x, up = root z.
+        rot = _rotation(pb, pb.getLinkState(robot, self.links[0], physicsClientId=client)[5])
+        base = _rotation(pb, pb.getBasePositionAndOrientation(robot, physicsClientId=client)[1])
+        self.gaze_local = rot.T @ (base @ np.array([-1.0, 0.0, 0.0]))
+        self.up_local = rot.T @ (base @ np.array([0.0, 0.0, 1.0]))
+
+    def _pose(self, eye: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        state = self.pb.getLinkState(
+            self.robot, self.links[eye], computeForwardKinematics=1, physicsClientId=self.client
+        )
+        rot = _rotation(self.pb, state[5])
+        return np.array(state[4]), rot @ self.gaze_local, rot @ self.up_local
+
+    def render(self, eye: int, segmentation: bool = False):
+        """RGB (H, W, 3) uint8 of one eye; with `segmentation` also the (H, W) PyBullet object/link mask."""
+        pb = self.pb
+        origin, gaze, up = self._pose(eye)
+        cam = origin + PUPIL_OFFSET * gaze
+        view = pb.computeViewMatrix(cam.tolist(), (cam + gaze).tolist(), up.tolist(), physicsClientId=self.client)
+        flags = pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else pb.ER_NO_SEGMENTATION_MASK
+        _, _, rgba, _, seg = pb.getCameraImage(
+            self.width, self.height, view, self.projection, renderer=pb.ER_TINY_RENDERER, flags=flags,
+            physicsClientId=self.client,
+        )  # fmt: skip
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
+        if segmentation:
+            return rgb, np.asarray(seg).reshape(self.height, self.width)
+        return rgb
+
+    def _set(self, joint: str, value: float) -> float:
+        lo, hi = self.limits[joint]
+        value = float(np.clip(value, lo, hi))
+        self.pb.resetJointState(self.robot, self.joint_index[joint], value, physicsClientId=self.client)
+        return value
+
+    def _angle(self, joint: str) -> float:
+        return self.pb.getJointState(self.robot, self.joint_index[joint], physicsClientId=self.client)[0]
+
+    def _axis(self, joint: str) -> np.ndarray:
+        info = self.pb.getJointInfo(self.robot, self.joint_index[joint], physicsClientId=self.client)
+        state = self.pb.getLinkState(
+            self.robot, self.joint_index[joint], computeForwardKinematics=1, physicsClientId=self.client
+        )
+        return _rotation(self.pb, state[5]) @ np.array(info[13])  # joint axis in the child link frame
+
+    def fixate(self, target: np.ndarray, iterations: int = 2) -> dict[str, float]:
+        """Turn eyes_tilt (shared) and each pan so both gazes pass through `target` (world), within limits."""
+        for _ in range(iterations):
+            origin, gaze, _ = self._pose(0)
+            want = target - (origin + PUPIL_OFFSET * gaze)
+            want /= max(np.linalg.norm(want), 1e-9)
+            tilt_axis, pan_axis = self._axis("eyes_tilt"), self._axis("l_eye_pan_joint")
+            d_tilt, d_pan = min(subproblem2(tilt_axis, pan_axis, gaze, want), key=lambda s: abs(s[0]) + abs(s[1]))
+            self._set("eyes_tilt", self._angle("eyes_tilt") + d_tilt)
+            self._set("l_eye_pan_joint", self._angle("l_eye_pan_joint") + d_pan)
+            origin, gaze, _ = self._pose(1)
+            want = target - (origin + PUPIL_OFFSET * gaze)
+            want /= max(np.linalg.norm(want), 1e-9)
+            d_pan = subproblem1(self._axis("r_eye_pan_joint"), gaze, want)
+            self._set("r_eye_pan_joint", self._angle("r_eye_pan_joint") + d_pan)
+        return {j: self._angle(j) for j in ("eyes_tilt", "l_eye_pan_joint", "r_eye_pan_joint")}
+
+
+def anaglyph(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Red-cyan anaglyph: red from the left eye, green and blue from the right eye."""
+    out = right.copy()
+    out[..., 0] = left[..., 0]
+    return out
