@@ -18,11 +18,12 @@ MANIFEST = Manifest(
     requires=("mujoco", "numpy", "scipy"),
     default_options={
         # IK
-        "smoothing_hz": 6.0,  # zero-phase low-pass of the targets before IK (0 = off)
+        "smoothing_hz": 2.5,  # zero-phase low-pass of the joint trajectory after IK (0 = off)
+        "target_smoothing_hz": 6.0,  # zero-phase low-pass of the keypoint targets before IK (0 = off)
         "max_iterations": 30,
-        "tolerance_mm": 0.005,  # stop when no keypoint moves more than this in one iteration
-        "posture_weight": 1e-5,  # pull towards the relaxed pose (only matters for unobserved joints)
-        "smoothness_weight": 1e-5,  # pull towards the previous frame's solution
+        "tolerance_mm": 0.1,  # stop when no keypoint moves more than this in one iteration
+        "posture_weight": 1e-7,  # pull towards the relaxed pose (unobservable joints are held firmly anyway)
+        "smoothness_weight": 1e-4,  # pull towards the previous frame's solution
         # replay
         "vision_width": 64,
         "vision_height": 64,

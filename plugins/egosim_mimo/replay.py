@@ -1,0 +1,315 @@
+"""Kinematic replay of a retargeted trajectory into MIMo's four senses.
+
+Per frame the pose is set from the IK result, joint velocities and accelerations come from central
+differences, and `mj_inverse` (contacts off) gives the generalised forces that produce the motion (joint
+torques → actuation) and the head accelerometer and gyro (→ vestibular); collision detection then finds the
+contacts, which press on the touch sensors through a linear skin model (egosim_mimo.touch). The eyes can
+fixate a hand; the eye cameras are rendered offscreen (EGL or OSMesa software GL when there is no GPU).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from egosim.plugin import Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+
+import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
+from egosim_mimo.geometry import lowest_point  # noqa: E402
+from egosim_mimo.ik import LIMIT_MARGIN  # noqa: E402
+from egosim_mimo.model import BodyModel  # noqa: E402
+from egosim_mimo.touch import TouchSensors  # noqa: E402
+
+NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+#: Sensors whose force magnitude is below this (N) are left out of /touch/active.
+TOUCH_ACTIVE_N = 1e-4
+FIXATION_TARGETS = {
+    "left_hand": ("left_fingers",),
+    "right_hand": ("right_fingers",),
+    "hands": ("left_fingers", "right_fingers"),
+}
+
+
+def floor_estimate(m: mujoco.MjModel, qpos: np.ndarray) -> float:
+    """Floor height for data without one: the median over frames of the body's lowest surface point."""
+    d = mujoco.MjData(m)
+    lows = []
+    for t in range(0, len(qpos), max(1, len(qpos) // 200)):
+        d.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, d)
+        lows.append(lowest_point(m, d))
+    return float(np.median(lows))
+
+
+def limit_proximity(angles: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """MIMo's limit sensor: 0 until within LIMIT_MARGIN of a limit, 1 at the limit, above 1 beyond it."""
+    gap = np.minimum(angles - lower, upper - angles)
+    return np.maximum(0.0, 1.0 - gap / LIMIT_MARGIN)
+
+
+def finite_differences(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(T, nv) velocities and accelerations by central differences (one-sided at the ends)."""
+    n = len(qpos)
+    qvel = np.zeros((n, m.nv))
+    if n > 1:
+        for t in range(n):
+            a, b = max(t - 1, 0), min(t + 1, n - 1)
+            mujoco.mj_differentiatePos(m, qvel[t], (b - a) * dt, qpos[a], qpos[b])
+    qacc = np.gradient(qvel, dt, axis=0) if n > 2 else np.zeros_like(qvel)
+    return qvel, qacc
+
+
+class Replayer:
+    """Builds the replay scene (model + floor + eye cameras) and writes the streams of one trajectory."""
+
+    def __init__(self, body: BodyModel, build, options: dict[str, Any], qpos_hint: np.ndarray) -> None:
+        self.options = options
+        width, height = int(options["vision_width"]), int(options["vision_height"])
+        floor = None
+        if options["floor"]:
+            floor = options["floor_height"]
+            if floor is None:
+                floor = floor_estimate(body.compile(), qpos_hint)
+        self.floor_height = floor
+        self.body = build(
+            floor_height=floor, offscreen=(max(width, 64), max(height, 64)), fovy_deg=float(options["vision_fov_deg"])
+        )
+        self.m = self.body.compile()
+        self.d = mujoco.MjData(self.m)
+        self.width, self.height = width, height
+
+    def _eye_angles(self, d: mujoco.MjData, targets: Sequence[str]) -> dict[str, float]:
+        """Joint angles turning each eye's +x axis towards the mean position of the target bodies."""
+        m = self.m
+        goal = np.mean([d.xpos[m.body(b).id] for b in targets], axis=0)
+        head_rot = d.xmat[m.body("head").id].reshape(3, 3)
+        angles = {}
+        for side, eye in (("R", "right_eye"), ("L", "left_eye")):
+            local = head_rot.T @ (goal - d.xpos[m.body(eye).id])
+            yaw = np.arctan2(local[1], local[0])
+            pitch = np.arctan2(local[2], np.hypot(local[0], local[1]))
+            horizontal, vertical, _ = self.body.eye_joints[side]
+            for name, value in ((horizontal, -yaw if side == "R" else yaw), (vertical, pitch)):
+                lo, hi = m.joint(name).range
+                angles[name] = float(np.clip(value, lo, hi))
+        return angles
+
+    def run(
+        self,
+        retargeted: Retargeted,
+        modalities: Sequence[str],
+        sink: StreamSink,
+        progress: Progress = no_progress,
+    ) -> dict[str, Any]:
+        m, d, opt = self.m, self.d, self.options
+        names = retargeted.joint_names
+        n = len(retargeted.joint_positions)
+        timestamps = np.asarray(retargeted.state["timestamps"], dtype=float)
+        dt = float(np.median(np.diff(timestamps))) if n > 1 else 1.0 / float(retargeted.state.get("fps", 30.0))
+        qadr = np.array([m.joint(j).qposadr[0] for j in names])
+        dofadr = np.array([m.joint(j).dofadr[0] for j in names])
+        qpos = np.tile(m.qpos0, (n, 1))
+        qpos[:, 0:7] = retargeted.root_poses
+        qpos[:, qadr] = retargeted.joint_positions
+        timing = {"kinematics": 0.0, "inverse_dynamics": 0.0, "touch": 0.0, "vision": 0.0, "write": 0.0}
+        clock = time.perf_counter()
+        fixate = FIXATION_TARGETS.get(str(opt["fixate"]))
+        if fixate:
+            for t in range(n):
+                d.qpos[:] = qpos[t]
+                mujoco.mj_kinematics(m, d)
+                for name, value in self._eye_angles(d, fixate).items():
+                    qpos[t, m.joint(name).qposadr[0]] = value
+        qvel, qacc = finite_differences(m, qpos, dt)
+        timing["kinematics"] += time.perf_counter() - clock
+
+        want = set(modalities)
+        touch = TouchSensors(m, self.body.touch_spacing, float(opt["touch_scale"])) if "touch" in want else None
+        renderer = self._renderer() if "vision" in want else None
+        every = max(1, int(opt["vision_every"]))
+        act_ids = list(range(m.nu))
+        act_names = [m.actuator(i).name for i in act_ids]
+        act_dof = np.array([m.jnt_dofadr[m.actuator_trnid[i, 0]] for i in act_ids])
+        gear = m.actuator_gear[:, 0].copy()
+        ctrl_lo, ctrl_hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+        lower, upper = m.jnt_range[[m.joint(j).id for j in names]].T
+        slaves = [(m.joint(s).dofadr[0], m.joint(mst).dofadr[0], coef) for s, (mst, coef) in self.body.slaved.items()]
+        bodies = list(range(1, m.nbody))
+        body_names = [m.body(b).name for b in bodies]
+        parents = ["world"] * len(bodies)
+        acc_adr = m.sensor("vestibular:acc").adr[0]
+        gyro_adr = m.sensor("vestibular:gyro").adr[0]
+        flags = int(m.opt.disableflags)
+        peak_touch = 0.0
+        frames_with_touch = 0
+        for t in range(n):
+            t_ns = int(round(timestamps[t] * 1e9))
+            clock = time.perf_counter()
+            d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
+            # free-space inverse dynamics: the root's residual wrench stands in for the support of the floor
+            # (solver contact forces on keypoint-driven overlaps are meaningless); contacts come after it
+            m.opt.disableflags = flags | NO_CONTACT
+            mujoco.mj_inverse(m, d)
+            m.opt.disableflags = flags
+            if touch is not None:
+                mujoco.mj_collision(m, d)
+            timing["inverse_dynamics"] += time.perf_counter() - clock
+            clock = time.perf_counter()
+            sink.write_transforms(t_ns, parents, body_names, d.xpos[1:], d.xquat[1:])
+            if "proprioception" in want:
+                torque = d.qfrc_inverse.copy()
+                # same message as sink.write_joint_states (schema egosim.JointStates), with vectorised rounding:
+                # the per-value conversion there costs more than the physics at 49 joints × 2,900 frames
+                sink.write_json(
+                    "/proprioception/joints",
+                    t_ns,
+                    {
+                        "timestamp": {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000},
+                        "name": names,
+                        "position": _rounded(qpos[t, qadr]),
+                        "velocity": _rounded(qvel[t, dofadr]),
+                        "effort": _rounded(torque[dofadr]),
+                    },
+                    "egosim.JointStates",
+                )
+                drive = torque.copy()
+                for slave, master, coef in slaves:  # slaved joints are driven through their master's motor
+                    drive[master] += coef * drive[slave]
+                ctrl = drive[act_dof] / gear
+                sink.write_json(
+                    "/proprioception/actuation",
+                    t_ns,
+                    {
+                        "names": act_names,
+                        "torque": _rounded(drive[act_dof]),
+                        "ctrl": _rounded(np.clip(ctrl, ctrl_lo, ctrl_hi)),
+                        "saturated": int(((ctrl < ctrl_lo) | (ctrl > ctrl_hi)).sum()),
+                    },
+                )
+                sink.write_json(
+                    "/proprioception/limits",
+                    t_ns,
+                    {"names": names, "proximity": _rounded(limit_proximity(qpos[t, qadr], lower, upper))},
+                )
+            if "vestibular" in want:
+                sink.write_json(
+                    "/vestibular/imu",
+                    t_ns,
+                    {
+                        "frame_id": "head",
+                        "linear_acceleration": _rounded(d.sensordata[acc_adr : acc_adr + 3]),
+                        "angular_velocity": _rounded(d.sensordata[gyro_adr : gyro_adr + 3]),
+                    },
+                )
+            timing["write"] += time.perf_counter() - clock
+            if touch is not None:
+                clock = time.perf_counter()
+                forces, applied = touch.process(d, bool(opt["self_touch_only"]))
+                magnitude = np.linalg.norm(forces, axis=1)
+                active = np.flatnonzero(magnitude > TOUCH_ACTIVE_N)
+                totals = touch.totals(forces)
+                timing["touch"] += time.perf_counter() - clock
+                clock = time.perf_counter()
+                sink.write_json(
+                    "/touch/totals", t_ns, {"unit": "N", "bodies": {k: round(v, 6) for k, v in totals.items()}}
+                )
+                sink.write_json(
+                    "/touch/active",
+                    t_ns,
+                    {"ids": active.tolist(), "forces": _rounded(forces[active]), "contacts": len(applied)},
+                )
+                timing["write"] += time.perf_counter() - clock
+                if applied:
+                    frames_with_touch += 1
+                    peak_touch = max(peak_touch, float(magnitude.max()))
+            if renderer is not None and t % every == 0:
+                clock = time.perf_counter()
+                images = {}
+                for side in ("left", "right"):
+                    renderer.update_scene(d, camera=f"eye_{side}")
+                    _plain_scene(renderer.scene)
+                    images[side] = renderer.render()
+                timing["vision"] += time.perf_counter() - clock
+                clock = time.perf_counter()
+                for side, img in images.items():
+                    sink.write_image(f"/vision/{side}", t_ns, img, f"eye_{side}")
+                timing["write"] += time.perf_counter() - clock
+            if t % 100 == 0:
+                progress(t / n, "replaying")
+        if renderer is not None:
+            renderer.close()
+        progress(1.0, "replayed")
+        details: dict[str, Any] = {
+            "floor_height_m": self.floor_height,
+            "mass_kg": round(float(m.body_subtreemass[m.body("hip").id]), 4),
+            "replay_seconds": {k: round(v, 3) for k, v in timing.items()},
+        }
+        if touch is not None:
+            details["touch"] = {
+                "sensors": touch.n_sensors,
+                "frames_with_contact": frames_with_touch,
+                "peak_sensor_force_n": round(peak_touch, 6),
+                "self_touch_only": bool(opt["self_touch_only"]),
+            }
+        if renderer is not None:
+            details["vision"] = {
+                "width": self.width,
+                "height": self.height,
+                "fov_deg": float(opt["vision_fov_deg"]),
+                "every_nth_frame": every,
+                "fixate": str(opt["fixate"]),
+                "gl": gl_backend(),
+            }
+        return details
+
+    def _renderer(self) -> mujoco.Renderer:
+        from egosim.errors import InputError
+
+        problem = rendering_problem()
+        if problem is None:
+            try:
+                return mujoco.Renderer(self.m, self.height, self.width)
+            except Exception as exc:  # noqa: BLE001 - any GL failure: say how to get rendering
+                problem = str(exc)
+        raise InputError(
+            f"vision needs offscreen OpenGL ({problem}); install EGL/Mesa (apt: libegl1 libgl1-mesa-dri) and set "
+            "MUJOCO_GL=egl before starting, or leave vision out of --modalities"
+        )
+
+
+def gl_backend() -> str:
+    """The GL backend MuJoCo chose when it was imported: "egl", "osmesa", "glfw", "cgl" or ""."""
+    from mujoco.rendering.classic import gl_context
+
+    cls = getattr(gl_context, "GLContext", None)
+    return cls.__module__.rsplit(".", 1)[-1] if cls is not None else ""
+
+
+def rendering_problem() -> str | None:
+    """Why offscreen rendering cannot work in this process, or None. GLFW without a display aborts the
+    process instead of raising, so it is refused before trying."""
+    backend = gl_backend()
+    if not backend:
+        return "MuJoCo found no OpenGL backend"
+    if backend == "glfw" and not os.environ.get("DISPLAY"):
+        return "MuJoCo was imported with the GLFW backend and there is no display (MUJOCO_GL was not egl/osmesa)"
+    return None
+
+
+def _plain_scene(scene: mujoco.MjvScene) -> None:
+    """Software GL spends most of its time on these effects; the eye images do not need them."""
+    for flag in (
+        mujoco.mjtRndFlag.mjRND_SHADOW,
+        mujoco.mjtRndFlag.mjRND_REFLECTION,
+        mujoco.mjtRndFlag.mjRND_SKYBOX,
+        mujoco.mjtRndFlag.mjRND_HAZE,
+    ):
+        scene.flags[flag] = 0
+
+
+def _rounded(values: np.ndarray) -> list[float]:
+    return np.round(np.asarray(values, dtype=np.float64).ravel(), 6).tolist()

@@ -1,0 +1,194 @@
+"""The `mimo` embodiment: build the infant from the calibration, retarget by IK, replay the senses."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from functools import partial
+from typing import Any
+
+import numpy as np  # noqa: E402
+from egosim.calibration import BodyCalibration  # noqa: E402
+from egosim.errors import InputError  # noqa: E402
+from egosim.keypoints import BODY_25  # noqa: E402
+from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+from scipy.signal import butter, sosfiltfilt  # noqa: E402
+
+import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
+from egosim_mimo.filtering import lowpass_targets  # noqa: E402
+from egosim_mimo.ik import KeypointIK, solve_sequence  # noqa: E402
+from egosim_mimo.manifest import MANIFEST  # noqa: E402
+from egosim_mimo.model import build_model  # noqa: E402
+
+FIXATE_CHOICES = ("none", "left_hand", "right_hand", "hands")
+#: A frame is flagged when its IK residual exceeds this (mm) or more than this many joints sit at a limit.
+FLAG_RESIDUAL_MM = 15.0
+FLAG_LIMIT_JOINTS = 6
+#: A Neck keypoint closer than this (m) to the shoulder midpoint is taken to be that midpoint.
+NECK_TOLERANCE_M = 0.003
+
+
+def check_options(options: Mapping[str, Any]) -> None:
+    """Refuse option values that cannot work, with one line that says what to pass instead."""
+
+    def number(key: str, lo: float, hi: float) -> None:
+        value = options[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
+            raise InputError(f"option {key}={value!r} for embodiment 'mimo' must be a number in [{lo:g}, {hi:g}]")
+
+    number("smoothing_hz", 0, 1000)
+    number("target_smoothing_hz", 0, 1000)
+    number("max_iterations", 1, 10_000)
+    number("tolerance_mm", 1e-6, 100)
+    number("posture_weight", 0, 1)
+    number("smoothness_weight", 0, 1)
+    number("vision_width", 8, 2048)
+    number("vision_height", 8, 2048)
+    number("vision_fov_deg", 5, 170)
+    number("vision_every", 1, 10_000)
+    number("touch_scale", 0.25, 100)
+    if options["fixate"] not in FIXATE_CHOICES:
+        raise InputError(f"option fixate={options['fixate']!r} for embodiment 'mimo' must be one of {FIXATE_CHOICES}")
+    for key in ("floor", "self_touch_only"):
+        if not isinstance(options[key], bool):
+            raise InputError(f"option {key}={options[key]!r} for embodiment 'mimo' must be true or false")
+    if options["floor_height"] is not None:
+        number("floor_height", -1000, 1000)
+
+
+def smooth_trajectory(
+    hinges: np.ndarray, roots: np.ndarray, fps: float, cutoff_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-phase low-pass of joint angles and root pose (quaternions kept on one hemisphere, renormalised)."""
+    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or len(hinges) < 16:
+        return hinges, roots
+    sos = butter(4, cutoff_hz, fs=fps, output="sos")
+    roots = roots.copy()
+    for t in range(1, len(roots)):
+        if roots[t, 3:] @ roots[t - 1, 3:] < 0:
+            roots[t, 3:] *= -1
+    hinges = sosfiltfilt(sos, hinges, axis=0)
+    roots = sosfiltfilt(sos, roots, axis=0)
+    roots[:, 3:] /= np.linalg.norm(roots[:, 3:], axis=1, keepdims=True)
+    return hinges, roots
+
+
+def neck_above_shoulders(positions: np.ndarray, valid: np.ndarray, trunk_length: float) -> float:
+    """How far this tracker's Neck keypoint sits above the shoulder midpoint, along the trunk (median over
+    frames; 0 when it is within NECK_TOLERANCE_M or cannot be measured), clamped to a plausible range."""
+    i = {n: BODY_25.index(n) for n in ("Neck", "RShoulder", "LShoulder", "MidHip")}
+    ok = valid[:, list(i.values())].all(axis=1)
+    if ok.sum() < 5:
+        return 0.0
+    p = positions[ok]
+    mid = (p[:, i["RShoulder"]] + p[:, i["LShoulder"]]) / 2
+    axis = mid - p[:, i["MidHip"]]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    lift = float(np.median(np.sum((p[:, i["Neck"]] - mid) * axis, axis=1)))
+    if abs(lift) < NECK_TOLERANCE_M:
+        return 0.0
+    return float(np.clip(lift, -0.1 * trunk_length, 0.4 * trunk_length))
+
+
+class MimoEmbodiment(Embodiment):
+    """MIMo-like infant resized to the calibration (46 DoF + free root)."""
+
+    manifest = MANIFEST
+
+    def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
+        super().__init__(calibration, options)
+        check_options(self.options)
+        self.neck_lift = 0.0
+        self.body = build_model(calibration)
+        self.model = self.body.compile()
+
+    def _ik(self) -> KeypointIK:
+        o = self.options
+        return KeypointIK(
+            self.model,
+            self.body,
+            posture_weight=float(o["posture_weight"]),
+            smoothness_weight=float(o["smoothness_weight"]),
+            tolerance=float(o["tolerance_mm"]) / 1000.0,
+            max_iterations=int(o["max_iterations"]),
+        )
+
+    def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:
+        o = self.options
+        positions = np.full((len(motion.positions), len(BODY_25), 3), np.nan)
+        confidence = np.zeros(positions.shape[:2])
+        for k, name in enumerate(motion.names):  # any keypoint order; names we do not know are ignored
+            if name in BODY_25:
+                positions[:, BODY_25.index(name)] = motion.positions[:, k]
+                confidence[:, BODY_25.index(name)] = motion.confidence[:, k]
+        valid = np.isfinite(positions).all(axis=-1) & (confidence > motion.min_confidence)
+        if not (valid.sum(axis=1) >= 3).any():
+            raise InputError("no frame has 3 or more usable keypoints; check the input's confidences and names")
+        fps = float(motion.fps)
+        lift = neck_above_shoulders(positions, valid, self.calibration.trunk_length)
+        if lift != self.neck_lift:  # this tracker's Neck is not the shoulder midpoint: move the site
+            self.neck_lift = lift
+            self.body = build_model(self.calibration, neck_above_shoulders=lift)
+            self.model = self.body.compile()
+        targets = lowpass_targets(positions, valid, fps, float(o["target_smoothing_hz"]))
+        ik = self._ik()
+        started = time.perf_counter()
+        out = solve_sequence(ik, targets, valid, progress=progress)
+        ik_seconds = time.perf_counter() - started
+        hinges, roots = smooth_trajectory(out["hinges"], out["roots"], fps, float(o["smoothing_hz"]))
+        lower, upper = self.model.jnt_range[ik.hinge_ids].T
+        hinges = np.clip(hinges, lower, upper)
+        sites = np.empty_like(out["sites"])
+        for t in range(len(hinges)):
+            ik.set_state(roots[t, :3], roots[t, 3:], hinges[t])
+            sites[t] = ik.sites()
+        fit = np.linalg.norm(sites - positions, axis=-1)[valid] * 1000
+        hits = ((hinges - lower < 0.035) | (upper - hinges < 0.035)).sum(axis=1)
+        flagged = (out["residual"] * 1000 > FLAG_RESIDUAL_MM) | (hits > FLAG_LIMIT_JOINTS)
+        details = {
+            "model": {
+                "dof": int(self.model.nv),
+                "independent_joints": len(ik.ind_names),
+                "hinges": len(ik.hinge_names),
+                "mass_kg": round(float(self.model.body_subtreemass[1]), 4),
+                "age_months": float(self.calibration.age_months),
+                "neck_above_shoulders_m": round(self.neck_lift, 5),
+            },
+            "ik": {
+                "seconds": round(ik_seconds, 4),
+                "frames_per_second": round(len(hinges) / max(ik_seconds, 1e-9), 1),
+                "iterations_mean": round(float(out["iterations"].mean()), 3),
+                "iterations_max": int(out["iterations"].max()),
+                "converged_fraction": round(float(out["converged"].mean()), 4),
+                "fit_rms_mm_before_smoothing": round(float(np.sqrt(np.nanmean(out["residual"] ** 2)) * 1000), 4),
+                "fit_mean_mm": round(float(fit.mean()), 4) if fit.size else None,
+                "smoothing_hz": float(o["smoothing_hz"]),
+                "target_smoothing_hz": float(o["target_smoothing_hz"]),
+            },
+            "flagged_frames": int(flagged.sum()),
+        }
+        return Retargeted(
+            keypoints=sites,
+            joint_names=list(ik.hinge_names),
+            joint_positions=hinges,
+            root_poses=roots,
+            limit_hits=hits.astype(np.int32),
+            details=details,
+            state={"timestamps": np.asarray(motion.timestamps, dtype=float), "fps": fps, "flagged": flagged},
+        )
+
+    def replay(
+        self,
+        retargeted: Retargeted,
+        modalities: Sequence[str],
+        sink: StreamSink,
+        progress: Progress = no_progress,
+    ) -> dict[str, Any]:
+        from egosim_mimo.replay import Replayer
+
+        qpos_hint = np.tile(self.model.qpos0, (len(retargeted.joint_positions), 1))
+        qpos_hint[:, 0:7] = retargeted.root_poses
+        qpos_hint[:, 7:] = retargeted.joint_positions  # joint_names are in model order
+        build = partial(build_model, self.calibration, neck_above_shoulders=self.neck_lift)
+        replayer = Replayer(self.body, build, self.options, qpos_hint)
+        return replayer.run(retargeted, modalities, sink, progress)

@@ -1,0 +1,126 @@
+"""The MJCF generator: compiles cleanly over ages and sizes, MIMo's joint set, sites exactly on calibration."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from egosim.calibration import BodyCalibration
+from egosim.keypoints import BODY_25
+from egosim_mimo import joints as J
+from egosim_mimo.model import build_model
+
+CALIBRATIONS = {
+    "newborn": BodyCalibration.for_age(0),
+    "3m": BodyCalibration.for_age(3),
+    "12m": BodyCalibration.for_age(12),
+    "24m": BodyCalibration.for_age(24),
+    "adult-sized": BodyCalibration.for_age(24).scaled(2.4),
+    "odd": BodyCalibration.from_dict(
+        {**BodyCalibration.for_age(9).to_dict(), "trunk_length": 0.3, "forearm": 0.06, "neck_to_nose": 0.05}
+    ),
+}
+
+#: calibration field -> the keypoint pair it measures (MEASURED_BY of egosim.calibration)
+DISTANCES = {
+    "hip_width": ("RHip", "LHip"),
+    "shoulder_width": ("RShoulder", "LShoulder"),
+    "trunk_length": ("MidHip", "Neck"),
+    "neck_to_nose": ("Neck", "Nose"),
+    "upper_arm": ("RShoulder", "RElbow"),
+    "forearm": ("LElbow", "LWrist"),
+    "thigh": ("RHip", "RKnee"),
+    "shank": ("LKnee", "LAnkle"),
+    "foot_length": ("RHeel", "RBigToe"),
+    "heel_height": ("LAnkle", "LHeel"),
+    "eye_distance": ("REye", "LEye"),
+    "ear_distance": ("REar", "LEar"),
+}
+
+
+@pytest.mark.parametrize("name", list(CALIBRATIONS))
+def test_compiles_and_steps_without_warnings(name):
+    model = build_model(CALIBRATIONS[name], floor_height=0.0).compile()
+    data = mujoco.MjData(model)
+    data.qpos[2] = 1.2 * CALIBRATIONS[name].thigh + CALIBRATIONS[name].shank  # standing, then falling over
+    for _ in range(300):
+        mujoco.mj_step(model, data)
+    warnings = {
+        mujoco.mjtWarning(i).name: data.warning[i].number for i in range(len(data.warning)) if data.warning[i].number
+    }
+    assert warnings == {}
+    assert np.isfinite(data.qpos).all()
+    assert data.ncon > 0  # it reached the floor
+
+
+@pytest.mark.parametrize("name", list(CALIBRATIONS))
+def test_default_pose_reproduces_calibrated_lengths_exactly(name):
+    cal = CALIBRATIONS[name]
+    model = build_model(cal).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    p = {n: data.site(f"kp:{n}").xpos for n in BODY_25}
+    for field, (a, b) in DISTANCES.items():
+        assert np.linalg.norm(p[a] - p[b]) == pytest.approx(getattr(cal, field), abs=1e-9), field
+    np.testing.assert_allclose(p["Neck"], (p["RShoulder"] + p["LShoulder"]) / 2, atol=1e-12)
+    np.testing.assert_allclose(p["MidHip"], (p["RHip"] + p["LHip"]) / 2, atol=1e-12)
+
+
+def test_mimo_joint_set(body6):
+    body, model = body6
+    assert len(body.joint_names) == 49  # newest mitten MIMo: 49 hinges ...
+    assert len(body.joint_names) - len(body.slaved) == 46  # ... 46 independent DoF
+    assert model.nq == 7 + 49 and model.nv == 6 + 49
+    assert model.nu == 46
+    assert model.joint("root").type == mujoco.mjtJoint.mjJNT_FREE
+    # ranges and mirrored axes come from the table
+    elbow = next(s for s in J.ARM if s.name == "elbow")
+    np.testing.assert_allclose(np.degrees(model.joint("robot:right_elbow").range), elbow.range_deg)
+    np.testing.assert_allclose(model.joint("robot:right_hip2").axis, [1, 0, 0])
+    np.testing.assert_allclose(model.joint("robot:left_hip2").axis, [-1, 0, 0])
+    np.testing.assert_allclose(model.joint("robot:left_knee").axis, [0, -1, 0])
+
+
+def test_infant_mass_and_densities(cal6):
+    model = build_model(cal6).compile()
+    mass = model.body_subtreemass[model.body("hip").id]
+    assert 5.0 < mass < 9.5  # a 6-month-old weighs about 7.5 kg (WHO median); ours is lean
+    big = build_model(CALIBRATIONS["adult-sized"]).compile()
+    assert big.body_subtreemass[1] > 20 * mass / 2  # volume grows with the cube of size
+
+
+def test_motor_strength_scales_with_size():
+    small = build_model(CALIBRATIONS["newborn"]).compile()
+    large = build_model(CALIBRATIONS["24m"]).compile()
+    knee = "act:right_knee"
+    assert small.actuator(knee).gear[0] < large.actuator(knee).gear[0]
+
+
+def test_neck_site_can_sit_above_the_shoulder_line():
+    cal = CALIBRATIONS["12m"]
+    model = build_model(cal, neck_above_shoulders=0.03).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    p = {n: data.site(f"kp:{n}").xpos for n in BODY_25}
+    mid = (p["RShoulder"] + p["LShoulder"]) / 2
+    np.testing.assert_allclose(p["Neck"] - mid, [0, 0, 0.03], atol=1e-9)
+    for field in ("trunk_length", "neck_to_nose", "shoulder_width", "upper_arm"):
+        a, b = DISTANCES[field]
+        assert np.linalg.norm(p[a] - p[b]) == pytest.approx(getattr(cal, field), abs=1e-9), field
+
+
+def test_runtime_measures_the_trackers_neck():
+    from egosim_mimo.runtime import neck_above_shoulders
+
+    cal = CALIBRATIONS["12m"]
+    model = build_model(cal, neck_above_shoulders=0.025).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    frame = np.array([data.site(f"kp:{n}").xpos for n in BODY_25])
+    positions = np.tile(frame, (10, 1, 1))
+    assert neck_above_shoulders(positions, np.ones((10, 25), bool), cal.trunk_length) == pytest.approx(0.025)
+    flat = build_model(cal).compile()
+    data = mujoco.MjData(flat)
+    mujoco.mj_kinematics(flat, data)
+    frame = np.array([data.site(f"kp:{n}").xpos for n in BODY_25])
+    assert neck_above_shoulders(np.tile(frame, (10, 1, 1)), np.ones((10, 25), bool), cal.trunk_length) == 0.0
