@@ -130,9 +130,11 @@ def run_retarget(
     assert manifest is not None
     chosen = resolve_modalities(modalities, manifest.modalities)
     if frames is not None:
+        if not range(session.n_frames)[slice(*frames)]:
+            raise InputError(
+                f"--frames {frames[0]}:{frames[1]} selects no frames of this {session.n_frames}-frame session"
+            )
         session = session.slice(*frames)
-        if session.n_frames == 0:
-            raise InputError(f"--frames {frames[0]}:{frames[1]} selects no frames of this session")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
