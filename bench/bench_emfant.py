@@ -1,0 +1,184 @@
+"""Benchmark of the `emfant` embodiment: speed of the 1 kHz simulation, accuracy, stability.
+
+    .venv/bin/python bench/bench_emfant.py [--speed-seconds 10] [--frames N] [--json out.json]
+
+1. Speed (same process, same IK trajectory, variants interleaved, best of `--repeats`): the 1 kHz PD-tracked
+   simulation with 162 muscles and the skin (contacts logged every step and spread onto ~5,000 receptors at
+   1 kHz) against the same body without muscles/tendons and without skin. Native `mj_step` rates of both models
+   show how much is physics and how much is our Python control loop.
+2. Accuracy on the bundled synthetic infant session (keypoint MAE through the dynamics, against the noisy input
+   the pipeline compares with and against the clean ground truth).
+3. Stability through the pose2sim demo TRC (an adult balancing; Y-up mm, read with `egosim.io.read_input`).
+Results go to stdout (and `--json`); docs/benchmarks/emfant.md records a run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from egosim.calibration import calibrate  # noqa: E402
+from egosim.metrics import evaluate  # noqa: E402
+from egosim.plugin import Motion  # noqa: E402
+from egosim.session import Session, load_session  # noqa: E402
+from egosim_emfant.embodiment import EmfantEmbodiment  # noqa: E402
+from egosim_emfant.model import build_model  # noqa: E402
+from egosim_emfant.skin import build_skin  # noqa: E402
+from egosim_emfant.tracking import PDTracker  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "service" / "egosim" / "samples"
+SHARED = Path(os.environ.get("EGOSIM_SHARED", ROOT.parent / "shared"))
+POSE2SIM_TRC = (
+    SHARED
+    / "data"
+    / "pose2sim_demo"
+    / "S00_Demo_Session"
+    / "S00_P00_SingleParticipant"
+    / "S00_P00_T01_BalancingTrial"
+    / "pose-3d"
+    / "S00_P00_T01_BalancingTrial_0-100_filt_butterworth.trc"
+)
+
+
+def _motion(s: Session) -> Motion:
+    return Motion(s.positions, s.confidence, s.timestamps, s.fps, s.names)
+
+
+def load_average() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def native_rate(m: mujoco.MjModel, qpos: np.ndarray, steps: int = 2000) -> float:
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    t = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return steps / (time.perf_counter() - t)
+
+
+def speed(session: Session, seconds: float, repeats: int) -> dict:
+    frames = min(session.n_frames, int(seconds * session.fps) + 1)
+    s = session.slice(0, frames)
+    body = EmfantEmbodiment(calibrate(s), {"skin_sensors": 0})
+    r = body.retarget(_motion(s))  # IK trajectory and the full model (floor, registered sites)
+    full = r.state["sim"]
+    cal = body.calibration
+    floor = r.details["floor_height_m"]
+    bare = build_model(cal, muscles=False, tendons=False, floor_z=floor, shoulder_drop=r.state["shoulder_drop"])
+    skin = build_skin(full.model, 5000)
+    qpos, times = r.state["ik_qpos"], s.timestamps
+    sim_seconds = float(times[-1] - times[0])
+    best: dict[str, dict] = {}
+    for _ in range(repeats):
+        for name in ("full", "bare"):
+            im = full if name == "full" else bare
+            tracker = PDTracker(im, log_contacts=(name == "full"))
+            t0 = time.perf_counter()
+            rec = tracker.run(times, qpos, 1000.0 if name == "full" else session.fps)
+            t_sim = time.perf_counter() - t0
+            t_touch = 0.0
+            active = 0
+            if name == "full":  # skin expanded for every logged 1 kHz sample
+                d = mujoco.MjData(im.model)
+                t1 = time.perf_counter()
+                for q, contacts in zip(rec.qpos, rec.contacts):
+                    if len(contacts) == 0:
+                        continue  # nothing touches: no receptor fires
+                    d.qpos[:] = q
+                    mujoco.mj_kinematics(im.model, d)
+                    ids, _values, _totals = skin.touch(im.model, d, contacts)
+                    active += len(ids)
+                t_touch = time.perf_counter() - t1
+            total = t_sim + t_touch
+            result = {
+                "sim_seconds_simulated": round(sim_seconds, 3),
+                "steps": rec.steps,
+                "wall_sim_s": round(t_sim, 3),
+                "wall_touch_s": round(t_touch, 3),
+                "x_real_time_sim": round(sim_seconds / t_sim, 2),
+                "x_real_time_total": round(sim_seconds / total, 2),
+                "steps_per_s_tracked": round(rec.steps / t_sim),
+                "stable": rec.stable,
+                "nu": int(im.model.nu),
+                "ntendon": int(im.model.ntendon),
+            }
+            if name == "full":
+                result["skin_sensors"] = skin.count
+                result["touch_active_per_sample"] = round(active / max(len(rec.contacts), 1), 1)
+                result["contacts_per_step"] = round(float(np.mean([len(c) for c in rec.contacts])), 2)
+            if name not in best or result["x_real_time_total"] > best[name]["x_real_time_total"]:
+                best[name] = result
+    for name, im in (("full", full), ("bare", bare)):
+        rates = [native_rate(im.model, qpos[0]) for _ in range(repeats)]
+        best[name]["native_mj_step_per_s"] = round(max(rates))
+    return best
+
+
+def accuracy(noisy: Session, clean: Session | None, options: dict) -> dict:
+    body = EmfantEmbodiment(calibrate(noisy), options)
+    t = time.perf_counter()
+    r = body.retarget(_motion(noisy))
+    seconds = time.perf_counter() - t
+    acc = evaluate(noisy.positions, r.keypoints, reference_confidence=noisy.confidence)
+    out = {
+        "frames": noisy.n_frames,
+        "retarget_seconds": round(seconds, 1),
+        "mae_position_mm_vs_input": round(acc.mae_position_mm, 2),
+        "mae_orientation_deg": round(acc.mae_orientation_deg, 2),
+        "mae_velocity_deg_per_step": round(acc.mae_velocity_deg_per_step, 3),
+        "per_keypoint_mae_mm": {k: round(v, 1) for k, v in acc.per_keypoint_mae_mm.items()},
+        "details": {k: v for k, v in r.details.items() if not isinstance(v, dict)},
+    }
+    if clean is not None:
+        out["mae_position_mm_vs_clean"] = round(evaluate(clean.positions, r.keypoints).mae_position_mm, 2)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--speed-seconds", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--frames", type=int, default=None, help="frames of the synthetic session (default: all)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    results: dict = {"load_average_start": load_average(), "mujoco": mujoco.__version__}
+    noisy_path, clean_path = SAMPLES / "synthetic_infant.npz", SAMPLES / "synthetic_infant_clean.npz"
+    if not noisy_path.exists():
+        raise SystemExit(f"{noisy_path} is missing: the bundled synthetic session is needed for this benchmark")
+    noisy = load_session(noisy_path).slice(0, args.frames)
+    clean = load_session(clean_path).slice(0, args.frames) if clean_path.exists() else None
+    print("speed ...", flush=True)
+    results["speed"] = speed(noisy, args.speed_seconds, args.repeats)
+    print(json.dumps(results["speed"], indent=1), flush=True)
+    print("accuracy on the synthetic infant ...", flush=True)
+    results["synthetic_infant"] = accuracy(noisy, clean, {})
+    print(json.dumps({k: v for k, v in results["synthetic_infant"].items() if k != "per_keypoint_mae_mm"}, indent=1))
+    if POSE2SIM_TRC.exists():
+        from egosim.io import read_input
+
+        print("pose2sim demo ...", flush=True)
+        trc = read_input(POSE2SIM_TRC, age_months=24)
+        results["pose2sim_demo"] = {"file": POSE2SIM_TRC.name, **accuracy(trc, None, {})}
+        print(json.dumps({k: v for k, v in results["pose2sim_demo"].items() if k != "per_keypoint_mae_mm"}, indent=1))
+    else:
+        results["pose2sim_demo"] = f"skipped: {POSE2SIM_TRC} not found (set EGOSIM_SHARED)"
+    results["load_average_end"] = load_average()
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    print("load average:", results["load_average_start"], "->", results["load_average_end"])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,176 @@
+"""The `emfant` runtime: IK with couplings and ROM, 1 kHz PD-tracked forward dynamics, then sensory streams."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+from egosim.calibration import BodyCalibration
+from egosim.errors import InputError
+from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+
+from egosim_emfant.demo_motion import lowest_point
+from egosim_emfant.ik import MIN_KEYPOINTS, KeypointIK
+from egosim_emfant.manifest import MANIFEST
+from egosim_emfant.model import InfantModel, build_model
+from egosim_emfant.registration import apply_offsets, shoulder_drop, site_offsets
+from egosim_emfant.streams import write_streams
+from egosim_emfant.tracking import ROOT_ASSIST, PDTracker, smooth_reference
+
+#: A hinge within this margin of a limit counts as a limit hit (quality flag), as in MIMo's proprioception.
+LIMIT_MARGIN_RAD = np.radians(2.0)
+
+
+class EmfantEmbodiment(Embodiment):
+    manifest = MANIFEST
+
+    def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
+        super().__init__(calibration, options)
+        o = self.options
+        if o["root_assist"] not in ROOT_ASSIST:
+            raise InputError(f"option root_assist must be one of {list(ROOT_ASSIST)}, got {o['root_assist']!r}")
+        rate = o["output_rate_hz"]
+        if rate is not None and not (0 < float(rate) <= 1000):
+            raise InputError(f"option output_rate_hz must be in (0, 1000] or null, got {rate!r}")
+        skin = int(o["skin_sensors"])
+        if skin < 0 or skin > 50000:
+            raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
+        self.kinematic: InfantModel = build_model(calibration, muscles=False)
+        self._base_ranges = self.kinematic.lengthranges
+
+    # -- retargeting ---------------------------------------------------------------------------------------
+    def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:
+        o = self.options
+        pos = np.asarray(motion.positions, dtype=np.float64)
+        conf = np.asarray(motion.confidence, dtype=np.float64)
+        weights = np.where(np.isfinite(pos).all(axis=-1) & (conf > motion.min_confidence), np.maximum(conf, 1e-3), 0.0)
+        if not ((weights > 0).sum(axis=1) >= MIN_KEYPOINTS).any():
+            raise InputError(
+                f"no frame has {MIN_KEYPOINTS} or more usable keypoints; check the input or lower --min-confidence"
+            )
+        t0 = time.perf_counter()
+        drop, offsets = 0.0, {}
+        if o["register_landmarks"]:
+            drop, offsets = self._register(pos, weights)
+        ik = KeypointIK(self.kinematic).solve(pos, weights, iterations=int(o["ik_iterations"]),
+                                              progress=lambda f, msg="": progress(0.3 * f, msg))  # fmt: skip
+        ik_seconds = time.perf_counter() - t0
+        floor = o["floor_height_m"]
+        if floor is None:
+            floor = self._auto_floor(ik.qpos)
+        sim = build_model(self.calibration, muscles=bool(o["muscles"]), floor_z=float(floor),
+                          lengthranges=self.kinematic.lengthranges, shoulder_drop=drop)  # fmt: skip
+        apply_offsets(sim, offsets)
+        rate = float(o["output_rate_hz"] or motion.fps)
+        rate = min(rate, 1000.0)
+        tracker = PDTracker(sim, float(o["pd_frequency_hz"]), float(o["pd_damping_ratio"]), o["root_assist"],
+                            log_contacts=int(o["skin_sensors"]) > 0)  # fmt: skip
+        t1 = time.perf_counter()
+        reference = smooth_reference(ik.qpos, motion.fps, o["reference_lowpass_hz"])
+        reference[:, sim.qpos_adr] = sim.coupled_hinges(np.clip(reference[:, sim.qpos_adr], *sim.hinge_ranges().T))
+        rec = tracker.run(np.asarray(motion.timestamps), reference, rate,
+                          progress=lambda f, msg="": progress(0.3 + 0.7 * f, msg))  # fmt: skip
+        dyn_seconds = time.perf_counter() - t1
+        hinges = rec.frame_qpos[:, sim.qpos_adr]
+        ranges = sim.hinge_ranges()
+        limit_hits = ((hinges - ranges[:, 0] < LIMIT_MARGIN_RAD) | (ranges[:, 1] - hinges < LIMIT_MARGIN_RAD)).sum(1)
+        ik_err = _keypoint_mae_mm(self.kinematic, ik.qpos, pos, weights)
+        details = {
+            "segments": len(sim.segment_names),
+            "dof": len(sim.joint_names),
+            "muscle_tendon_units": int(sim.model.ntendon),
+            "muscle_actuators": int(sim.model.nu),
+            "couplings": int(sim.model.neq),
+            "body_mass_kg": round(float(sim.model.body_mass.sum()), 4),
+            "ik_seconds": round(ik_seconds, 3),
+            "ik_residual_mm": _round(np.nanmean(ik.residual_mm)),
+            "ik_keypoint_mae_mm": _round(ik_err),
+            "dynamics_seconds": round(dyn_seconds, 3),
+            "sim_steps": rec.steps,
+            "sim_timestep_s": float(sim.model.opt.timestep),
+            "sim_x_real_time": _round(rec.sim_seconds / max(dyn_seconds, 1e-9)),
+            "tracking_rms_deg": _round(rec.tracking_rms_deg),
+            "tracking_max_deg": _round(rec.tracking_max_deg),
+            "root_tracking_error_mm": _round(rec.root_error_mm),
+            "root_assist": o["root_assist"],
+            "root_residual_body_weights": _round(rec.root_residual_body_weights),
+            "pd_gains": {"kp_per_s2": round(tracker.kp, 1), "kd_per_s": round(tracker.kd, 2)},
+            "floor_height_m": round(float(floor), 5),
+            "shoulder_drop_m": round(drop, 4),
+            "registered_sites_mm": {k: round(float(np.linalg.norm(v)) * 1000, 2) for k, v in offsets.items()},
+            "output_rate_hz": rate,
+            "stable": rec.stable,
+        }
+        if not rec.stable:
+            details["unstable_after_s"] = round(rec.sim_seconds, 3)
+        joint_positions = hinges
+        return Retargeted(
+            keypoints=rec.frame_keypoints.copy(),
+            joint_names=list(sim.joint_names),
+            joint_positions=joint_positions,
+            root_poses=rec.frame_qpos[:, :7].copy(),
+            limit_hits=limit_hits,
+            details=details,
+            state={
+                "sim": sim,
+                "recording": rec,
+                "timestamps": np.asarray(motion.timestamps, dtype=np.float64),
+                "ik_qpos": ik.qpos,
+                "shoulder_drop": drop,
+                "site_offsets": offsets,
+            },
+        )
+
+    def _register(self, pos: np.ndarray, weights: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+        """Shoulder height from the data, then face/foot sites from a first IK pass over ≤ 300 frames."""
+        drop = shoulder_drop(pos, weights, self.calibration.trunk_length)
+        if abs(drop) <= 0.002:
+            drop = 0.0
+        # a fresh body every time, so a second retarget does not stack offsets (length ranges change with the drop)
+        self.kinematic = build_model(self.calibration, muscles=False, shoulder_drop=drop,
+                                     lengthranges=self._base_ranges if drop == 0.0 else None)  # fmt: skip
+        stride = max(1, len(pos) // 300)
+        first = KeypointIK(self.kinematic).solve(pos[::stride], weights[::stride], iterations=8)
+        offsets = site_offsets(self.kinematic, first.qpos, pos[::stride], weights[::stride])
+        apply_offsets(self.kinematic, offsets)
+        return drop, offsets
+
+    def _auto_floor(self, qpos: np.ndarray) -> float:
+        """1 mm below the lowest body point over the IK trajectory: the body may rest on it but never starts in it."""
+        m = self.kinematic.model
+        d = mujoco.MjData(m)
+        low = np.inf
+        for q in qpos:
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            low = min(low, lowest_point(m, d))
+        return float(low - 0.001)
+
+    # -- replay -----------------------------------------------------------------------------------------------
+    def replay(
+        self, retargeted: Retargeted, modalities: Sequence[str], sink: StreamSink, progress: Progress = no_progress
+    ) -> dict[str, Any]:
+        state = retargeted.state
+        return write_streams(state["sim"], state["recording"], float(state["timestamps"][0]), modalities, sink,
+                             self.options, progress)  # fmt: skip
+
+
+def _round(value: float, digits: int = 4) -> float | None:
+    value = float(value)
+    return round(value, digits) if np.isfinite(value) else None
+
+
+def _keypoint_mae_mm(im: InfantModel, qpos: np.ndarray, targets: np.ndarray, weights: np.ndarray) -> float:
+    m = im.model
+    d = mujoco.MjData(m)
+    errs = []
+    for q, p, w in zip(qpos, targets, weights):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        ok = w > 0
+        errs.append(np.linalg.norm(d.site_xpos[im.keypoint_site][ok] - p[ok], axis=1))
+    flat = np.concatenate(errs) if errs else np.zeros(0)
+    return float(flat.mean() * 1000.0) if flat.size else float("nan")

@@ -1,0 +1,214 @@
+"""Body layout of the infant from a `BodyCalibration`: segment origins, collision primitives, keypoint sites.
+
+Reference pose: standing upright, arms hanging with the palms facing the body (thumbs forward), x forward, y left,
+z up; every body frame is aligned with the world. Lengths between joint centres come from the calibration (the
+data), widths and radii from its age-typical anthropometry. Fractions that keypoints cannot give (where the lumbar
+and thoracic joints sit, the head's shape relative to Neck→Nose, foot landmarks) are ours and documented inline;
+head landmarks follow MIMo's BODY_25 site placement (mimo.md §1.9) in Neck→Nose units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from egosim.calibration import BodyCalibration
+
+Vec = tuple[float, float, float]
+
+
+@dataclass
+class Geom:
+    name: str
+    kind: str  # "capsule" (fromto), "sphere", "box"
+    pos: Vec = (0.0, 0.0, 0.0)
+    size: tuple[float, ...] = ()
+    fromto: tuple[float, ...] | None = None
+    mass: float = 0.0
+
+    def volume(self) -> float:
+        if self.kind == "sphere":
+            return 4.0 / 3.0 * math.pi * self.size[0] ** 3
+        if self.kind == "box":
+            return 8.0 * self.size[0] * self.size[1] * self.size[2]
+        r = self.size[0]
+        a, b = np.array(self.fromto[:3]), np.array(self.fromto[3:])
+        return math.pi * r * r * float(np.linalg.norm(b - a)) + 4.0 / 3.0 * math.pi * r**3
+
+
+@dataclass
+class Wrap:
+    """A wrapping geom (sphere or cylinder along y) plus the side site that picks which way paths go round."""
+
+    name: str
+    kind: str  # "sphere" | "cylinder"
+    pos: Vec
+    radius: float
+    half_length: float
+    sidesite: Vec
+
+
+@dataclass
+class Segment:
+    name: str
+    parent: str
+    pos: Vec  # origin in the parent frame
+    scale: Vec  # (AP, lateral, length) units of the muscle-attachment tables
+    geoms: list[Geom] = field(default_factory=list)
+    sites: dict[str, Vec] = field(default_factory=dict)  # keypoint and other named sites
+    wraps: list[Wrap] = field(default_factory=list)
+    pivots: dict[str, Vec] = field(default_factory=dict)  # joint positions other than the origin
+    group: str = ""  # density group key in anatomy.DENSITY
+    side: str = ""
+
+
+@dataclass
+class Layout:
+    segments: dict[str, Segment]
+    total_mass: float
+    eye_positions: dict[str, Vec]  # in the head frame
+    vestibular: Vec
+
+
+def _mir(v: Vec, side: str) -> Vec:
+    return (v[0], -v[1], v[2]) if side == "l" else v
+
+
+def build_layout(cal: BodyCalibration, total_mass: float, shoulder_drop: float = 0.0) -> Layout:
+    """All segments of the body for `cal`; masses distributed by geom volume × density, summing to `total_mass`.
+
+    `shoulder_drop`: how far the shoulder joints sit below the Neck keypoint along the trunk (trackers and
+    models disagree; `registration.shoulder_drop` measures it from the data)."""
+    from egosim_emfant.anatomy import DENSITY
+
+    T = cal.trunk_length
+    hw = cal.hip_width
+    sw = cal.shoulder_width
+    hb = hw / 0.62  # trochanteric breadth (calibration puts hip joint centres at 0.62 of it)
+    d = 0.35 * hb  # trunk half-depth (our estimate)
+    n2n = cal.neck_to_nose
+    rh = cal.head_radius
+    hn = 0.3 * n2n  # cervical length from the Neck keypoint (C7) to the head joint (C1), our estimate
+    seg: dict[str, Segment] = {}
+
+    # --- axial chain: lumbar joint at 0.25 T above MidHip, thoracic joint at 0.55 T, Neck keypoint at T
+    seg["pelvis"] = Segment("pelvis", "world", (0.0, 0.0, 0.0), (d, hb / 2, T), group="pelvis")
+    rp = min(0.3 * hb, 0.45 * T)
+    seg["pelvis"].geoms.append(
+        Geom("pelvis", "capsule", size=(rp,), fromto=(0, -(hb / 2 - rp), 0.05 * T, 0, hb / 2 - rp, 0.05 * T))
+    )
+    seg["pelvis"].sites["kp_MidHip"] = (0.0, 0.0, 0.0)
+    seg["pelvis"].sites["kp_RHip"] = (0.0, -hw / 2, 0.0)
+    seg["pelvis"].sites["kp_LHip"] = (0.0, hw / 2, 0.0)
+    seg["abdomen"] = Segment("abdomen", "pelvis", (0.0, 0.0, 0.25 * T), (d, hb / 2, T), group="abdomen")
+    ra = min(0.31 * hb, 0.45 * T)
+    seg["abdomen"].geoms.append(
+        Geom("abdomen", "capsule", size=(ra,), fromto=(0, -(hb / 2 - ra), 0.15 * T, 0, hb / 2 - ra, 0.15 * T))
+    )
+    seg["thorax"] = Segment("thorax", "abdomen", (0.0, 0.0, 0.3 * T), (d, sw / 2, T), group="thorax")
+    r1, r2 = min(0.3 * hb, 0.4 * T), min(0.25 * hb, 0.35 * T)
+    y1, y2 = max(0.45 * sw - r1, 0.005), max(0.36 * sw - r2, 0.005)
+    seg["thorax"].geoms += [
+        Geom("thorax_lower", "capsule", size=(r1,), fromto=(0, -y1, 0.12 * T, 0, y1, 0.12 * T)),
+        Geom("thorax_upper", "capsule", size=(r2,), fromto=(0, -y2, 0.33 * T, 0, y2, 0.33 * T)),
+    ]
+    seg["thorax"].sites["kp_Neck"] = (0.0, 0.0, 0.45 * T)
+    seg["neck"] = Segment("neck", "thorax", (0.0, 0.0, 0.45 * T), (rh, rh, hn), group="neck")
+    seg["neck"].geoms.append(Geom("neck", "capsule", size=(0.42 * rh,), fromto=(0, 0, 0, 0, 0, hn)))
+    # head landmarks relative to the Neck keypoint in Neck→Nose units (MIMo's BODY_25 sites re-expressed)
+    head = Segment("head", "neck", (0.0, 0.0, hn), (rh, rh, rh), group="head")
+    centre = (0.123 * n2n, 0.0, 0.906 * n2n - hn)
+    head.geoms.append(Geom("head", "sphere", pos=centre, size=(rh,)))
+    head.sites["kp_Nose"] = (0.844 * n2n, 0.0, 0.536 * n2n - hn)
+    head.sites["kp_REye"] = (0.862 * n2n, -cal.eye_distance / 2, 0.830 * n2n - hn)
+    head.sites["kp_LEye"] = (0.862 * n2n, cal.eye_distance / 2, 0.830 * n2n - hn)
+    head.sites["kp_REar"] = (0.0123 * n2n, -cal.ear_distance / 2, 0.708 * n2n - hn)
+    head.sites["kp_LEar"] = (0.0123 * n2n, cal.ear_distance / 2, 0.708 * n2n - hn)
+    seg["head"] = head
+    eye_r = 0.15 * rh  # eyeball radius ≈ 0.15 head radius (MIMo 11.25 / 73.5 mm)
+    eyes = {s: (0.862 * n2n + eye_r, (-1 if s == "r" else 1) * cal.eye_distance / 2, 0.830 * n2n - hn)
+            for s in ("r", "l")}  # fmt: skip
+
+    for side in ("r", "l"):
+        s = side + "_"
+        sgn = -1.0 if side == "r" else 1.0
+        kp = "R" if side == "r" else "L"
+        # --- arm: GH at the shoulder keypoint (level with Neck), girdle pivot at the sternoclavicular joint
+        rua, rfa = cal.upper_arm_radius, cal.forearm_radius
+        ua, fa = cal.upper_arm, cal.forearm
+        arm = Segment(
+            s + "upper_arm",
+            "thorax",
+            (0.0, sgn * sw / 2, 0.45 * T - shoulder_drop),
+            (rua, rua, ua),
+            group="upper_arm",
+            side=side,
+        )
+        arm.pivots["sternoclavicular"] = _mir((0.5 * d, 0.38 * sw, -0.02 * T), side)
+        arm.geoms.append(Geom(s + "upper_arm", "capsule", size=(rua,), fromto=(0, 0, -0.3 * rua, 0, 0, -ua)))
+        arm.sites[f"kp_{kp}Shoulder"] = (0.0, 0.0, 0.0)
+        arm.sites[f"kp_{kp}Elbow"] = (0.0, 0.0, -ua)
+        arm.wraps.append(
+            Wrap(
+                s + "humeral_head", "sphere", (0.0, 0.0, 0.0), 0.7 * rua, 0.0, _mir((0.0, -2.0 * rua, 0.3 * rua), side)
+            )
+        )
+        arm.wraps.append(Wrap(s + "elbow", "cylinder", (0.0, 0.0, -ua), 0.6 * rfa, rua, (-1.8 * rfa, 0.0, -ua)))
+        seg[arm.name] = arm
+        fore = Segment(s + "forearm", s + "upper_arm", (0.0, 0.0, -ua), (rfa, rfa, fa), group="forearm", side=side)
+        fore.geoms.append(Geom(s + "forearm", "capsule", size=(0.9 * rfa,), fromto=(0, 0, -0.2 * rfa, 0, 0, -fa)))
+        fore.sites[f"kp_{kp}Wrist"] = (0.0, 0.0, -fa)
+        seg[fore.name] = fore
+        hl, hwid = cal.hand_length, cal.hand_width
+        ht = 0.4 * hwid  # hand thickness (our estimate)
+        hand = Segment(s + "hand", s + "forearm", (0.0, 0.0, -fa), (hwid / 2, ht / 2, hl), group="hand", side=side)
+        hand.geoms.append(Geom(s + "hand", "box", pos=(0.0, 0.0, -hl / 2), size=(hwid / 2, ht / 2, hl / 2)))
+        seg[hand.name] = hand
+        # --- leg
+        rth, rsh = cal.thigh_radius, cal.shank_radius
+        th, sh = cal.thigh, cal.shank
+        seg["pelvis"].wraps.append(
+            Wrap(s + "hip", "cylinder", (0.0, sgn * hw / 2, 0.0), 0.6 * rth, rth, (-1.8 * rth, sgn * hw / 2, 0.0))
+        )
+        thigh = Segment(s + "thigh", "pelvis", (0.0, sgn * hw / 2, 0.0), (rth, rth, th), group="thigh", side=side)
+        thigh.geoms.append(Geom(s + "thigh", "capsule", size=(0.9 * rth,), fromto=(0, 0, -0.35 * rth, 0, 0, -th)))
+        thigh.sites[f"kp_{kp}Knee"] = (0.0, 0.0, -th)
+        thigh.wraps.append(Wrap(s + "knee", "cylinder", (0.0, 0.0, -th), 0.6 * rsh, rsh, (1.8 * rsh, 0.0, -th)))
+        seg[thigh.name] = thigh
+        shank = Segment(s + "shank", s + "thigh", (0.0, 0.0, -th), (rsh, rsh, sh), group="shank", side=side)
+        shank.geoms.append(Geom(s + "shank", "capsule", size=(0.85 * rsh,), fromto=(0, 0, -0.2 * rsh, 0, 0, -sh)))
+        shank.sites[f"kp_{kp}Ankle"] = (0.0, 0.0, -sh)
+        seg[shank.name] = shank
+        # foot landmarks: heel behind and below the ankle at distance heel_height; toes at foot_length from heel
+        fl, fw, hh = cal.foot_length, cal.foot_width, cal.heel_height
+        heel_x, sole_z = -0.35 * hh, -0.94 * hh
+        toe_x = heel_x + math.sqrt(max(fl**2 - (0.2 * fw) ** 2, (0.5 * fl) ** 2))
+        foot = Segment(s + "foot", s + "shank", (0.0, 0.0, -sh), (fl, fw / 2, hh), group="foot", side=side)
+        x0, x1 = heel_x - 0.03 * fl, toe_x + 0.02 * fl
+        z0, z1 = sole_z - 0.1 * hh, sole_z + 0.75 * hh
+        foot.geoms.append(
+            Geom(
+                s + "foot", "box", pos=((x0 + x1) / 2, 0.0, (z0 + z1) / 2), size=((x1 - x0) / 2, fw / 2, (z1 - z0) / 2)
+            )
+        )
+        foot.sites[f"kp_{kp}Heel"] = (heel_x, 0.0, sole_z)
+        foot.sites[f"kp_{kp}BigToe"] = _mir((toe_x, 0.2 * fw, sole_z), side)
+        foot.sites[f"kp_{kp}SmallToe"] = _mir((toe_x - 0.22 * fl, -0.35 * fw, sole_z), side)
+        seg[foot.name] = foot
+
+    # masses: volume × MIMo density group, rescaled to the requested total
+    raw = {n: sum(g.volume() for g in sg.geoms) * DENSITY[sg.group] for n, sg in seg.items()}
+    k = total_mass / sum(raw.values())
+    for sg in seg.values():
+        for g in sg.geoms:
+            g.mass = g.volume() * DENSITY[sg.group] * k
+    vestibular = centre
+    return Layout(seg, total_mass, eyes, vestibular)
+
+
+def body_mass(cal: BodyCalibration) -> float:
+    """WHO median weight for the age, scaled by the body's size factor cubed (bigger data, heavier body)."""
+    from egosim_emfant.anatomy import median_weight_kg
+
+    return median_weight_kg(cal.age_months) * cal.size_factor**3

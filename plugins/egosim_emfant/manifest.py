@@ -1,0 +1,34 @@
+"""EMFANT-style musculoskeletal infant: light manifest (imports only egosim.plugin)."""
+
+from __future__ import annotations
+
+from egosim.plugin import Manifest
+
+MANIFEST = Manifest(
+    name="emfant",
+    version="0.1.0",
+    runtime="egosim_emfant.embodiment:EmfantEmbodiment",
+    display_name="EMFANT-style musculoskeletal infant (MuJoCo)",
+    description=(
+        "17 rigid segments, 37 DoF, 162 muscle-tendon units as spatial tendons, joint couplings, ~5,000 skin "
+        "sensors, binocular 90° eyes; IK then 1 kHz forward dynamics with joint-space PD tracking"
+    ),
+    modalities=("proprioception", "touch", "vision", "vestibular"),
+    resizable=True,
+    requires=("mujoco", "scipy"),
+    default_options={
+        "output_rate_hz": None,  # None = the session's frame rate; up to 1000 (every physics step)
+        "muscles": True,  # 162 muscle actuators (passive during PD tracking); False keeps the tendons only
+        "skin_sensors": 5000,  # 0 switches the skin off
+        "self_touch_only": False,  # ignore floor contacts in the touch stream
+        "root_assist": "residual",  # "residual": PD wrench on the free root (reported); "none": pure physics
+        "pd_frequency_hz": 12.0,  # natural frequency of the joint-space PD (computed-torque form)
+        "pd_damping_ratio": 1.0,
+        "reference_lowpass_hz": None,  # zero-phase low-pass of the IK trajectory before tracking (None = off)
+        "ik_iterations": 12,
+        "register_landmarks": True,  # fit shoulder height and face/foot keypoint sites to the data first
+        "floor_height_m": None,  # None = just below the lowest body point over the whole IK trajectory
+        "vision_size": 64,  # pixels per side of each eye image
+        "vision_rate_hz": None,  # None = output rate
+    },
+)

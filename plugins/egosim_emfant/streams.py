@@ -1,0 +1,124 @@
+"""Sensory streams from the logged simulation, at the output rate, into the job's MCAP sink.
+
+Topics: `/tf` (world → each of the 17 segments), `/proprioception/joints` (37 angles, velocities, PD torques),
+`/proprioception/muscles` (162 muscle-tendon lengths, velocities, muscle forces), `/touch/skin` (per-segment
+totals plus the sparse active receptors), `/vestibular/imu` (head accelerometer and gyro), `/vision/left` and
+`/vision/right` (90° eyes). Touch is expanded from the logged contacts (never 5,000 floats per message).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+from egosim.plugin import Progress, StreamSink, no_progress
+
+from egosim_emfant.model import InfantModel
+from egosim_emfant.skin import build_skin
+from egosim_emfant.tracking import Recording
+
+
+def write_streams(
+    sim: InfantModel,
+    rec: Recording,
+    t0: float,
+    modalities: Sequence[str],
+    sink: StreamSink,
+    options: Mapping[str, Any],
+    progress: Progress = no_progress,
+) -> dict[str, Any]:
+    m = sim.model
+    d = mujoco.MjData(m)
+    n = len(rec.out_times)
+    stamps = [int(round((t0 + t) * 1e9)) for t in rec.out_times]
+    bodies = list(sim.segment_names)
+    body_ids = np.array([m.body(b).id for b in bodies])
+    details: dict[str, Any] = {"output_samples": n}
+    skin = None
+    if "touch" in modalities and int(options["skin_sensors"]) > 0 and rec.contacts:
+        t = time.perf_counter()
+        skin = build_skin(m, int(options["skin_sensors"]))
+        details["skin_sensors"] = skin.count
+        details["skin_build_seconds"] = round(time.perf_counter() - t, 3)
+    elif "touch" in modalities:
+        details["touch"] = "skipped: skin_sensors is 0"
+    renderer, vision_every = _vision_setup(m, modalities, options, rec, details)
+    muscle_names = [m.actuator(i).name for i in range(m.nu)]
+    active_total = 0
+    for i in range(n):
+        d.qpos[:] = rec.qpos[i]
+        d.qvel[:] = rec.qvel[i]
+        mujoco.mj_kinematics(m, d)
+        ts = stamps[i]
+        sink.write_transforms(ts, ["world"] * len(bodies), bodies, d.xpos[body_ids], d.xquat[body_ids])
+        if "proprioception" in modalities:
+            sink.write_joint_states("/proprioception/joints", ts, sim.joint_names, rec.qpos[i, sim.qpos_adr],
+                                    rec.qvel[i, sim.dof_adr], rec.joint_torque[i, sim.dof_adr])  # fmt: skip
+            message = {"names": sim.tendon_names, "length_m": _list(rec.tendon_length[i], 6),
+                       "velocity_m_s": _list(rec.tendon_velocity[i], 5)}  # fmt: skip
+            if m.nu:
+                message["force_n"] = _list(rec.actuator_force[i], 4)
+                message["actuators"] = muscle_names
+            sink.write_json("/proprioception/muscles", ts, message)
+        if skin is not None:
+            ids, values, totals = skin.touch(m, d, rec.contacts[i], bool(options["self_touch_only"]))
+            active_total += len(ids)
+            sink.write_json("/touch/skin", ts, {
+                "sensors": skin.count,
+                "regions": {k: round(v, 5) for k, v in sorted(totals.items())},
+                "active_ids": ids.tolist(),
+                "active_force_n": _list(values, 6),
+            })  # fmt: skip
+        if "vestibular" in modalities:
+            acc, gyro = rec.vestibular[i, :3], rec.vestibular[i, 3:6]
+            sink.write_json("/vestibular/imu", ts, {"frame_id": "head", "linear_acceleration": _list(acc, 5),
+                                                    "angular_velocity": _list(gyro, 5)})  # fmt: skip
+        if renderer is not None and i % vision_every == 0:
+            mujoco.mj_forward(m, d)
+            for topic, camera in (("/vision/left", "l_eye"), ("/vision/right", "r_eye")):
+                renderer.update_scene(d, camera=camera)
+                sink.write_image(topic, ts, renderer.render(), camera)
+        if i % 50 == 0:
+            progress(i / max(n, 1), "streams")
+    if skin is not None:
+        details["touch_active_sensors_per_sample"] = round(active_total / max(n, 1), 2)
+    if renderer is not None:
+        renderer.close()
+    return details
+
+
+def _vision_setup(m, modalities, options, rec, details):
+    if "vision" not in modalities:
+        return None, 1
+    size = int(options["vision_size"])
+    if not (8 <= size <= 1000):
+        from egosim.errors import InputError
+
+        raise InputError(f"option vision_size must be between 8 and 1000 pixels, got {size}")
+    try:
+        renderer = _renderer(m, size)
+    except Exception as exc:  # no GL at all: say so, keep the other streams
+        details["vision"] = (
+            f"skipped: no OpenGL context ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl before "
+            "starting egosim and install the apt packages libegl1 libgl1-mesa-dri (or libosmesa6 "
+            "with MUJOCO_GL=osmesa)"
+        )
+        return None, 1
+    rate = options["vision_rate_hz"]
+    out_rate = 1.0 / max(float(np.median(np.diff(rec.out_times))) if len(rec.out_times) > 1 else 1.0, 1e-9)
+    every = max(1, int(round(out_rate / float(rate)))) if rate else 1
+    details["vision"] = {"size": size, "fov_deg": 90, "every_nth_output_sample": every}
+    return renderer, every
+
+
+def _renderer(m: mujoco.MjModel, size: int) -> mujoco.Renderer:
+    """An offscreen renderer. MuJoCo fixes its OpenGL backend at first import (MUJOCO_GL); switching it later
+    can abort the process, so a failure here is reported instead of retried."""
+    return mujoco.Renderer(m, size, size)
+
+
+def _list(values: np.ndarray, digits: int) -> list[float]:
+    return [round(float(v), digits) for v in np.asarray(values).ravel()]

@@ -1,0 +1,220 @@
+"""Retargeting through IK and the 1 kHz dynamics, streams, and a hand-made self-touch."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+from egosim.calibration import BodyCalibration, calibrate
+from egosim.errors import InputError
+from egosim.metrics import evaluate
+from egosim.plugin import Motion
+from egosim.session import Session, Subject
+from egosim_emfant.demo_motion import demo_session, lowest_point
+from egosim_emfant.embodiment import EmfantEmbodiment
+from egosim_emfant.model import build_model
+
+
+class RecordingSink:
+    """A StreamSink that keeps messages in memory."""
+
+    def __init__(self) -> None:
+        self.messages: dict[str, list[tuple[int, Any]]] = {}
+
+    def _add(self, topic: str, t: int, payload: Any) -> None:
+        self.messages.setdefault(topic, []).append((t, payload))
+
+    def write_transforms(self, log_time_ns, parents, children, translations, quaternions_wxyz):
+        self._add("/tf", log_time_ns, (list(children), np.array(translations)))
+
+    def write_json(self, topic, log_time_ns, message, schema_name=None):
+        self._add(topic, log_time_ns, message)
+
+    def write_image(self, topic, log_time_ns, rgb, frame_id):
+        self._add(topic, log_time_ns, np.array(rgb))
+
+    def write_joint_states(self, topic, log_time_ns, names, positions, velocities=None, efforts=None):
+        self._add(topic, log_time_ns, (list(names), np.array(positions), np.array(velocities), np.array(efforts)))
+
+
+def _motion(session: Session) -> Motion:
+    return Motion(session.positions, session.confidence, session.timestamps, session.fps, session.names)
+
+
+@pytest.fixture(scope="module")
+def demo():
+    session, q_true = demo_session(BodyCalibration.for_age(6), n_frames=45, fps=30.0, seed=3)
+    body = EmfantEmbodiment(calibrate(session, 6.0), {})
+    result = body.retarget(_motion(session))
+    return session, body, result
+
+
+def test_dynamics_follow_the_keypoints_within_5mm(demo):
+    session, _body, r = demo
+    acc = evaluate(session.positions, r.keypoints)
+    assert acc.mae_position_mm < 5.0, acc.per_keypoint_mae_mm
+    d = r.details
+    assert d["stable"] and d["sim_steps"] >= 1400 and d["sim_timestep_s"] == 0.001
+    assert d["tracking_rms_deg"] < 2.0
+    assert d["segments"] == 17 and d["dof"] == 37 and d["muscle_tendon_units"] == 162
+    assert r.joint_positions.shape == (45, 37) and r.root_poses.shape == (45, 7)
+
+
+def test_trajectory_respects_rom_and_couplings(demo):
+    _session, body, r = demo
+    sim = r.state["sim"]
+    ranges = sim.hinge_ranges()
+    q = r.joint_positions
+    assert (q >= ranges[:, 0] - 0.03).all() and (q <= ranges[:, 1] + 0.03).all()
+    for dep, (master, coef) in sim.master_of.items():
+        np.testing.assert_allclose(q[:, dep], coef * q[:, master], atol=0.02)
+
+
+def test_streams_at_the_session_rate_and_at_1khz(demo):
+    _session, body, r = demo
+    sink = RecordingSink()
+    body.replay(r, ["proprioception", "vestibular"], sink)
+    joints = sink.messages["/proprioception/joints"]
+    assert len(joints) == 45  # default: the session's 30 fps
+    names, pos, vel, eff = joints[10][1]
+    assert len(names) == 37 and np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all()
+    muscles = sink.messages["/proprioception/muscles"][10][1]
+    assert len(muscles["length_m"]) == 162 and len(muscles["velocity_m_s"]) == 162 and len(muscles["force_n"]) == 162
+    imu = sink.messages["/vestibular/imu"][5][1]
+    assert 5.0 < np.linalg.norm(imu["linear_acceleration"]) < 20.0  # gravity dominates a slow infant
+    assert len(sink.messages["/tf"]) == 45 and len(sink.messages["/tf"][0][1][0]) == 17
+    times = [t for t, _ in joints]
+    assert times == sorted(times) and times[0] == 0
+
+    session = demo[0]
+    fast = EmfantEmbodiment(calibrate(session, 6.0), {"output_rate_hz": 1000, "skin_sensors": 0})
+    short = Session(session.positions[:10], session.confidence[:10], fps=30.0, subject=Subject(age_months=6))
+    rf = fast.retarget(_motion(short))
+    sink = RecordingSink()
+    fast.replay(rf, ["proprioception"], sink)
+    assert len(sink.messages["/proprioception/joints"]) == rf.details["sim_steps"]  # every physics step
+
+
+def _self_touch_session(age: float = 6.0, n_frames: int = 40) -> Session:
+    """The right hand reaches to the chest and stays there; the left arm is held away from the body."""
+    im = build_model(BodyCalibration.for_age(age), muscles=False)
+    m = im.model
+    d = mujoco.MjData(m)
+    touch = {"r_shoulder_abduction": 40, "r_elbow_flexion": 135, "r_shoulder_rotation": 60,
+             "l_shoulder_abduction": 45, "l_elbow_flexion": 20}  # fmt: skip
+    start = {"r_shoulder_abduction": 60, "r_elbow_flexion": 40, "l_shoulder_abduction": 45, "l_elbow_flexion": 20}
+    pos = np.zeros((n_frames, 25, 3))
+    d.qpos[:] = m.qpos0
+    mujoco.mj_kinematics(m, d)
+    stand = -lowest_point(m, d) - 0.001  # soles 1 mm into the floor at z = 0
+    for i in range(n_frames):
+        u = 0.5 - 0.5 * np.cos(np.pi * min(1.0, i / 15))
+        h = np.zeros(37)
+        for name in set(touch) | set(start):
+            a, b = start.get(name, 0.0), touch.get(name, 0.0)
+            h[im.joint_names.index(name)] = np.radians(a + u * (b - a))
+        q = m.qpos0.copy()
+        q[2] = stand
+        q[im.qpos_adr] = im.coupled_hinges(h)
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[i] = d.site_xpos[im.keypoint_site]
+    return Session(pos, np.ones((n_frames, 25)), fps=30.0, subject=Subject(age_months=age))
+
+
+@pytest.mark.parametrize("self_touch_only", [False, True])
+def test_hand_on_chest_appears_in_the_touch_stream(self_touch_only):
+    session = _self_touch_session()
+    # the body that made the motion (the data-calibrated one would differ a little: girdle elevation narrows the
+    # measured shoulder width, and IK then trades that error against a slow trunk drift that lifts the chest away)
+    body = EmfantEmbodiment(BodyCalibration.for_age(6.0), {"floor_height_m": 0.0, "self_touch_only": self_touch_only})
+    r = body.retarget(_motion(session))
+    sink = RecordingSink()
+    details = body.replay(r, ["touch"], sink)
+    assert 4900 <= details["skin_sensors"] <= 5100
+    touch = [msg for _t, msg in sink.messages["/touch/skin"]]
+    late = touch[-15:]  # the hand has arrived
+    touched = [set(msg["regions"]) for msg in late]
+    hand_on_chest = [msg for msg, regions in zip(late, touched) if {"r_hand", "thorax"} <= regions]
+    assert len(hand_on_chest) >= 12, touched  # rigid contacts flicker now and then; most samples see it
+    # the feet stand on the floor at z = 0: floor contacts show unless self-touch only is asked for
+    feet = any({"r_foot", "l_foot"} & regions for regions in touched)
+    assert feet != self_touch_only
+    skin_body = body_ids_of_sensors(r, details)
+    for msg in hand_on_chest:
+        ids = np.array(msg["active_ids"])
+        assert len(ids) == len(msg["active_force_n"]) and len(ids) > 3
+        names = {skin_body[i] for i in ids}
+        assert {"r_hand", "thorax"} <= names
+        forces = np.array(msg["active_force_n"])
+        assert (forces > 0).all()
+        assert forces.sum() == pytest.approx(sum(msg["regions"].values()), rel=1e-3)  # force is conserved
+
+
+def body_ids_of_sensors(r, details) -> list[str]:
+    from egosim_emfant.skin import build_skin
+
+    m = r.state["sim"].model
+    skin = build_skin(m, 5000)
+    assert skin.count == details["skin_sensors"]
+    return [skin.body_names[int(b)] for b in skin.body]
+
+
+def test_eyes_render_and_options_are_checked(demo):
+    session, body, r = demo
+    sink = RecordingSink()
+    details = body.replay(r, ["vision"], sink)
+    if isinstance(details.get("vision"), str):
+        pytest.skip(details["vision"])  # no OpenGL on this machine: the plugin says so instead of failing
+    left, right = sink.messages["/vision/left"], sink.messages["/vision/right"]
+    assert len(left) == len(right) == session.n_frames
+    img = left[-1][1]
+    assert img.shape == (64, 64, 3) and img.dtype == np.uint8 and img.std() > 1.0
+    with pytest.raises(InputError):
+        EmfantEmbodiment(BodyCalibration.for_age(6), {"root_assist": "magic"})
+    with pytest.raises(InputError):
+        EmfantEmbodiment(BodyCalibration.for_age(6), {"output_rate_hz": 5000})
+
+
+def test_no_usable_keypoints_is_an_input_error():
+    body = EmfantEmbodiment(BodyCalibration.for_age(6), {})
+    pos = np.full((4, 25, 3), np.nan)
+    with pytest.raises(InputError, match="usable keypoints"):
+        body.retarget(Motion(pos, np.zeros((4, 25)), np.arange(4) / 30.0, 30.0, tuple(f"k{i}" for i in range(25))))
+
+
+def test_pure_physics_root_stays_stable(demo):
+    session = demo[0]
+    short = Session(session.positions[:20], session.confidence[:20], fps=30.0, subject=Subject(age_months=6))
+    body = EmfantEmbodiment(calibrate(short, 6.0), {"root_assist": "none", "skin_sensors": 0})
+    r = body.retarget(_motion(short))
+    assert r.details["stable"] and r.details["root_residual_body_weights"] == 0.0
+    assert r.details["tracking_rms_deg"] < 3.0  # hinges still follow; the root goes where contact puts it
+
+
+def test_reference_lowpass_removes_jitter_and_keeps_unit_quaternions():
+    from egosim_emfant.tracking import smooth_reference
+
+    rng = np.random.default_rng(0)
+    t = np.arange(120) / 30.0
+    q = np.zeros((120, 44))
+    q[:, 3] = 1.0
+    q[:, 10] = 0.5 * np.sin(2 * np.pi * 0.5 * t)
+    noisy = q.copy()
+    noisy[:, 10] += rng.normal(0, 0.05, 120)
+    noisy[:, 3:7] += rng.normal(0, 0.01, (120, 4))
+    noisy[:, 3:7] /= np.linalg.norm(noisy[:, 3:7], axis=1, keepdims=True)
+    smooth = smooth_reference(noisy, 30.0, 4.0)
+    assert np.abs(smooth[:, 10] - q[:, 10]).mean() < 0.7 * np.abs(noisy[:, 10] - q[:, 10]).mean()
+    np.testing.assert_allclose(np.linalg.norm(smooth[:, 3:7], axis=1), 1.0, atol=1e-12)
+    assert smooth_reference(noisy, 30.0, None) is noisy
+
+
+def test_retargeting_twice_with_one_body_gives_the_same_result():
+    session, _ = demo_session(BodyCalibration.for_age(3), n_frames=8, fps=30.0, seed=5, noise_mm=2.0)
+    body = EmfantEmbodiment(calibrate(session, 3.0), {"skin_sensors": 0})
+    a = body.retarget(_motion(session))
+    b = body.retarget(_motion(session))
+    np.testing.assert_allclose(a.keypoints, b.keypoints, atol=1e-9)
