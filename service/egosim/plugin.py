@@ -189,5 +189,5 @@ class Embodiment(abc.ABC):
     ) -> dict[str, Any]:
         """Simulate the requested modalities into `sink`; return JSON-able report details (may be empty)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Release simulator resources (called by the pipeline in all cases)."""

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 from egosim import anthropometry
 from egosim.calibration import BodyCalibration, calibrate
 from egosim.cleaning import CleaningOptions, clean, fill_gaps, lowpass

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from egosim import metrics
 from egosim.keypoints import EFFECTORS, INDEX, N_KEYPOINTS
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def rot_z(angle_deg: float) -> np.ndarray:

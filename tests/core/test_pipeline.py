@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from egosim import registry
 from egosim.calibration import BodyCalibration
 from egosim.errors import InputError

@@ -4,7 +4,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from egosim.calibration import BodyCalibration
 from egosim.errors import InputError
 from egosim.session import Session, load_session, save_session

@@ -119,8 +119,8 @@ class EmbodimentConformance:
 
         ep = next(e for e in entry_points(group="egosim.embodiments") if e.name == self.plugin_name)
         code = (
-            "import sys, importlib; importlib.import_module(%r); "
-            "print(','.join(m for m in %r if m in sys.modules))" % (ep.module, HEAVY_MODULES)
+            f"import sys, importlib; importlib.import_module({ep.module!r}); "
+            f"print(','.join(m for m in {HEAVY_MODULES!r} if m in sys.modules))"
         )
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
