@@ -13,6 +13,7 @@ from egosim.api.errors import COMMON_RESPONSES, install_error_handlers
 from egosim.api.guard import ApiKeyGuard
 from egosim.api.limits import BodySizeLimit
 from egosim.api.routes import artifacts, health, jobs, plugins, reports, sessions
+from egosim.dashboard import mount_dashboard
 from egosim.db.migrate import ensure_schema
 from egosim.jobs.context import JobContext, default_worker_name
 from egosim.jobs.dispatch import make_dispatcher
@@ -54,6 +55,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
     app.include_router(health.router)
     for module in (sessions, jobs, artifacts, plugins, reports):
         app.include_router(module.router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
+    mount_dashboard(app)  # static pages at /dashboard (and / redirecting there); not in the OpenAPI document
     app.add_middleware(ApiKeyGuard)  # runs after the size check: a refused key never makes us read a body
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
     return app

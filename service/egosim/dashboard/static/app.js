@@ -1,0 +1,98 @@
+// Shell of the dashboard: the key form, the error banner, and a hash router (#/jobs, #/jobs/ID, #/sessions,
+// #/plugins) that renders one view at a time into <main>.
+
+import { ApiError, forgetKey, getKey, health, setKey } from "./api.js";
+import { renderJob } from "./job.js";
+import { renderJobs } from "./jobs.js";
+import { renderPlugins } from "./plugins.js";
+import { renderSessions } from "./sessions.js";
+
+const main = document.getElementById("main");
+const errorBox = document.getElementById("error");
+const errorText = document.getElementById("error-text");
+let timer = null;
+let renderCount = 0;
+
+function showError(err) {
+  const text = err instanceof ApiError || err instanceof Error ? err.message : String(err);
+  errorText.textContent = err instanceof ApiError && err.status ? `${text} (HTTP ${err.status})` : text;
+  errorBox.dataset.status = err instanceof ApiError ? String(err.status) : "";
+  errorBox.hidden = false;
+}
+
+function clearError() {
+  errorBox.hidden = true;
+  errorText.textContent = "";
+}
+
+// A view asks to be refreshed (while jobs run); a new route cancels the pending refresh.
+function refreshLater(fn, ms) {
+  clearTimeout(timer);
+  const mine = renderCount;
+  timer = setTimeout(() => { if (mine === renderCount) fn(); }, ms);
+}
+
+function parseRoute() {
+  const [path, query = ""] = location.hash.replace(/^#/, "").split("?");
+  const parts = path.split("/").filter(Boolean);
+  return { parts, params: new URLSearchParams(query) };
+}
+
+// `moved`: the user navigated, so focus goes to the new view's heading (screen readers announce it).
+async function route(moved = false) {
+  clearTimeout(timer);
+  renderCount += 1;
+  clearError();
+  const { parts, params } = parseRoute();
+  const view = parts[0] || "jobs";
+  for (const link of document.querySelectorAll("[data-nav]")) {
+    if (link.dataset.nav === view) link.setAttribute("aria-current", "page");
+    else link.removeAttribute("aria-current");
+  }
+  const ctx = { main, params, showError, clearError, refreshLater, isCurrent: ((n) => () => n === renderCount)(renderCount) };
+  main.replaceChildren();
+  main.setAttribute("aria-busy", "true");
+  try {
+    if (view === "plugins") await renderPlugins(ctx);
+    else if (view === "sessions") await renderSessions(ctx);
+    else if (view === "jobs" && parts[1]) await renderJob(ctx, decodeURIComponent(parts[1]));
+    else await renderJobs(ctx);
+  } catch (err) {
+    showError(err);
+  } finally {
+    main.removeAttribute("aria-busy");
+  }
+  const heading = main.querySelector("h1");
+  if (heading && (moved || document.activeElement === document.body)) heading.focus({ preventScroll: true });
+}
+
+function showKeyStatus() {
+  const key = getKey();
+  document.getElementById("key-status").textContent = key ? `using ${key.slice(0, 12)}…` : "no key set";
+  document.getElementById("api-key").value = "";
+}
+
+document.getElementById("key-form").addEventListener("submit", (event) => {
+  event.preventDefault();
+  const value = document.getElementById("api-key").value.trim();
+  if (value) setKey(value);
+  showKeyStatus();
+  route();
+});
+
+document.getElementById("key-forget").addEventListener("click", () => {
+  forgetKey();
+  showKeyStatus();
+  route();
+});
+
+document.getElementById("error-close").addEventListener("click", clearError);
+window.addEventListener("hashchange", () => route(true));
+
+health().then((info) => {
+  if (info) document.getElementById("version").textContent = `egosim ${info.version}`;
+}).catch(() => {});
+
+showKeyStatus();
+if (!getKey()) document.getElementById("api-key").focus();
+route();
