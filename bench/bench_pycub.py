@@ -52,14 +52,7 @@ def load_datasets(max_frames: int | None) -> dict[str, Session]:
         print(f"skip synthetic infant: {SYNTHETIC} not found")
     if POSE2SIM.exists():
         demo = read_input(POSE2SIM)
-        out["pose2sim_demo"] = demo
-        # BODY_25B has no BODY_25 Neck: Pose2Sim's "Neck" marker is the upper neck. The CONTRACT lets Neck be
-        # the shoulder midpoint; this variant shows how much the hip-to-neck scale depends on that choice.
-        derived = demo.slice(None, None)
-        derived.positions[:, INDEX["Neck"]] = 0.5 * (
-            derived.positions[:, INDEX["LShoulder"]] + derived.positions[:, INDEX["RShoulder"]]
-        )
-        out["pose2sim_demo_neck_from_shoulders"] = derived
+        out["pose2sim_demo"] = demo  # read_input derives BODY_25's Neck from the shoulders (CONTRACT §2)
     else:
         print(f"skip pose2sim demo: {POSE2SIM} not found")
     return out
@@ -93,6 +86,43 @@ def run_ours(session: Session, options: dict | None = None) -> tuple[dict, objec
         "frames_with_limit_hits": r.details["frames_with_limit_hits"],
     })  # fmt: skip
     return result, r, body
+
+
+#: segments whose length ratio (input / hip-to-neck-scaled robot) shows where proportions differ
+SEGMENTS = {
+    "hip width": ("LHip", "RHip"), "shoulder width": ("LShoulder", "RShoulder"),
+    "MidHip-Neck (trunk)": ("MidHip", "Neck"), "upper arm": ("RShoulder", "RElbow"),
+    "forearm": ("RElbow", "RWrist"), "thigh": ("RHip", "RKnee"), "shank": ("RKnee", "RAnkle"),
+    "heel-big toe": ("RHeel", "RBigToe"), "Neck-Nose": ("Neck", "Nose"), "ear width": ("LEar", "REar"),
+}  # fmt: skip
+
+
+def proportions(session: Session, kin, scale: float) -> dict[str, float]:
+    """Median input segment length over s × the robot's (1 = same proportions as the iCub)."""
+    out = {}
+    for label, (a, b) in SEGMENTS.items():
+        seg = session.positions[:, INDEX[b]] - session.positions[:, INDEX[a]]
+        ok = (session.confidence[:, INDEX[a]] > 0) & (session.confidence[:, INDEX[b]] > 0)
+        robot = float(np.linalg.norm(kin.zero_keypoints[b] - kin.zero_keypoints[a]))
+        if not ok.any():
+            continue
+        out[label] = round(float(np.nanmedian(np.linalg.norm(seg[ok], axis=1))) / (scale * robot), 3)
+    return out
+
+
+def run_position_floor(session: Session, body) -> dict:
+    """Estimate of the best achievable scaled MAE: only the trunk-normalised position term (no direction,
+    smoothness or posture terms), 100 solver evaluations per frame, joints within the URDF limits (no margin)."""
+    from egosim_pycub.refine import Weights
+    from egosim_pycub.retarget import retarget_frames
+
+    valid = np.isfinite(session.positions).all(-1) & (session.confidence > 0)
+    weights = Weights(bone=0.0, root=0.0, smooth=0.0, prior=1e-4, position=1.0)
+    t0 = time.perf_counter()
+    traj = retarget_frames(body.kin, session.positions, valid, 0.0, weights, max_nfev=100)
+    result = accuracy(session, traj.keypoints, traj.joints, body.kin)
+    result["frames_per_second"] = round(session.n_frames / (time.perf_counter() - t0), 1)
+    return result
 
 
 def run_pybullet_ik(session: Session, body, null_space: bool) -> dict:
@@ -178,9 +208,21 @@ def run_pybullet_ik(session: Session, body, null_space: bool) -> dict:
     return result
 
 
-def run_replay(body, retargeted, frames: int, modalities: list[str]) -> dict:
+#: replay variants timed in one process: "before" = the first version (full visual meshes, every ray of a
+#: probed skin part), then what each speed-up brings
+REPLAY_VARIANTS = {
+    "before": ({"vision_mesh_mm": 0.0}, False),
+    "after": ({}, True),
+    "after, EGL renderer": ({"vision_renderer": "egl"}, True),
+    "after, 10 solver iterations": ({"solver_iterations": 10}, True),
+}
+
+
+def run_replay(body, retargeted, frames: int, modalities: list[str], options: dict, taxel_filter: bool) -> dict:
     from egosim.plugin import Retargeted
     from egosim.streams import McapSink
+    from egosim_pycub import skin
+    from egosim_pycub.replay import Replayer
 
     cut = Retargeted(
         keypoints=retargeted.keypoints[:frames], joint_names=retargeted.joint_names,
@@ -188,21 +230,39 @@ def run_replay(body, retargeted, frames: int, modalities: list[str]) -> dict:
         limit_hits=retargeted.limit_hits[:frames],
         state={**retargeted.state, "timestamps": retargeted.state["timestamps"][:frames]},
     )  # fmt: skip
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        with McapSink(Path(tmp) / "streams.mcap") as sink:
-            details = body.replay(cut, modalities, sink)
-        seconds = time.perf_counter() - t0
+    skin.Skin.compute.__defaults__ = (taxel_filter,)  # bench only: the "before" rows cast every ray of a part
+    replayer = Replayer(body.files, body.kin, {**body.options, **options})  # loading is not timed
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            with McapSink(Path(tmp) / "streams.mcap") as sink:
+                details = replayer.run(cut, modalities, sink, lambda *_: None)
+            seconds = time.perf_counter() - t0
+    finally:
+        replayer.close()
+        skin.Skin.compute.__defaults__ = (True,)
     keep = (
-        "tracking_error_deg_mean",
-        "touch_frames",
-        "active_taxels_max",
-        "simulation_seconds",
-        "skin_seconds",
-        "vision_seconds",
-    )
-    return {"frames": frames, "modalities": modalities, "seconds": round(seconds, 2),
-            "frames_per_second": round(frames / seconds, 1), **{k: details[k] for k in keep if k in details}}  # fmt: skip
+        "tracking_error_deg_mean", "touch_frames", "active_taxels_max", "simulation_seconds", "skin_seconds",
+        "vision_seconds", "vision_renderer", "vision_renderer_warning", "hand_visible_frames",
+    )  # fmt: skip
+    return {"frames": frames, "modalities": modalities, "options": options, "taxel_filter": taxel_filter,
+            "seconds": round(seconds, 2), "frames_per_second": round(frames / seconds, 1),
+            **{k: details[k] for k in keep if k in details}}  # fmt: skip
+
+
+def replay_suite(body, retargeted, frames: int) -> list[dict]:
+    """Each modality set runs "before" and "after" back to back, so load changes hit both alike."""
+    frames = min(frames, len(retargeted.joint_positions))
+    everything = ["proprioception", "touch", "vision", "vestibular"]
+    rows = []
+    for modalities in (["proprioception"], ["proprioception", "touch"], everything):
+        for label, (options, taxel_filter) in REPLAY_VARIANTS.items():
+            if label not in ("before", "after") and modalities != everything:
+                continue
+            row = {"variant": label, **run_replay(body, retargeted, frames, modalities, options, taxel_filter)}
+            print("replay", json.dumps(row), flush=True)
+            rows.append(row)
+    return rows
 
 
 def main() -> None:
@@ -210,37 +270,48 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="limit the synthetic session to its first N frames")
     parser.add_argument("--replay-frames", type=int, default=150)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--datasets", default=None, help="comma-separated dataset names (default: all)")
+    parser.add_argument("--replay-only", action="store_true", help="only the replay speed (retargets those frames)")
     args = parser.parse_args()
     results: dict = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count()}
+    if args.replay_only:
+        session = load_datasets(args.replay_frames)["synthetic_infant"]
+        _, retargeted, body = run_ours(session)
+        results["replay"] = replay_suite(body, retargeted, args.replay_frames)
+        body.close()
+        results["load_average_end"] = os.getloadavg()
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=1))
+        return
     replay_source = None
+    wanted = set(args.datasets.split(",")) if args.datasets else None
     for name, session in load_datasets(args.frames).items():
+        if wanted is not None and name not in wanted:
+            continue
         ours, retargeted, body = run_ours(session)
         directions_only, _, _ = run_ours(session, {"position_weight": 0.0})
         results[name] = {
             "ours": ours,
             "ours_directions_only": directions_only,
+            "position_floor": run_position_floor(session, body),
             "pybullet_ik_null_space": run_pybullet_ik(session, body, null_space=True),
             "pybullet_ik_plain": run_pybullet_ik(session, body, null_space=False),
         }
+        results[name]["proportions"] = proportions(session, body.kin, ours["position_scale"])
+        print(name, "proportions", json.dumps(results[name]["proportions"]))
         print(name, json.dumps({k: {m: v[m] for m in ("mae_position_mm", "mae_orientation_deg", "frames_per_second", "joint_values_outside_limits")}
-                                for k, v in results[name].items()}))  # fmt: skip
+                                for k, v in results[name].items() if k != "proportions"}))  # fmt: skip
         if replay_source is None or name == "synthetic_infant":
             if replay_source is not None:
                 replay_source[0].close()
             replay_source = (body, retargeted)
         else:
             body.close()
-    if replay_source is not None:
+    if replay_source is not None and (wanted is None or "synthetic_infant" in wanted):
         body, retargeted = replay_source
-        frames = min(args.replay_frames, len(retargeted.joint_positions))
-        results["replay"] = [
-            run_replay(body, retargeted, frames, ["proprioception"]),
-            run_replay(body, retargeted, frames, ["proprioception", "touch"]),
-            run_replay(body, retargeted, frames, ["proprioception", "touch", "vision", "vestibular"]),
-        ]
-        body.close()
-        for r in results["replay"]:
-            print("replay", json.dumps(r))
+        results["replay"] = replay_suite(body, retargeted, args.replay_frames)
+    if replay_source is not None:
+        replay_source[0].close()
     results["load_average_end"] = os.getloadavg()
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))

@@ -7,9 +7,12 @@ package: the PyBullet URDF with convex-decomposition collision meshes goes to a 
 
 from __future__ import annotations
 
+import atexit
 import importlib.resources
 import importlib.util
+import os
 import re
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,26 +56,60 @@ def locate() -> ModelFiles:
     return files
 
 
-_MESH = re.compile(r'filename="package://iCub/meshes/visual/([^"]+)\.obj"')
+_MESH = re.compile(r'filename="package://iCub/meshes/visual/([^"]+)\.obj"(\s+scale="([^"]+)")?')
 
 
-def pybullet_urdf_text(files: ModelFiles) -> str:
+#: (mesh name, scale, cell) -> simplified OBJ, shared by every robot this process (and its forks) loads
+_SIMPLIFIED: dict[tuple[str, float, float], Path] = {}
+_SIMPLIFIED_DIR: list[Path] = []
+
+
+def _remove_if_owner(folder: Path, pid: int) -> None:
+    if os.getpid() == pid:  # a forked worker exiting must not remove its parent's folder
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _simplified_dir() -> Path:
+    if not _SIMPLIFIED_DIR or not _SIMPLIFIED_DIR[0].is_dir():
+        folder = Path(tempfile.mkdtemp(prefix="egosim_pycub_visual_"))
+        atexit.register(_remove_if_owner, folder, os.getpid())
+        _SIMPLIFIED_DIR[:] = [folder]
+    return _SIMPLIFIED_DIR[0]
+
+
+def pybullet_urdf_text(files: ModelFiles, cell: float = 0.0) -> str:
     """full.urdf with absolute mesh paths; collision meshes swapped for pyCub's shipped convex decompositions.
 
     PyBullet turns a concave collision OBJ into a single convex hull (a hand with fingers becomes a blob); the
     `*_vhacd.obj` files hold one convex piece per object, which PyBullet loads as a compound. pyCub does the
-    same swap at start-up, but writes into its package directory.
+    same swap at start-up, but writes into its package directory. With `cell` > 0 (metres) the visual meshes
+    are replaced by vertex-clustered copies (see `meshes`, made once per process in a temporary folder): visual
+    meshes only feed the eye cameras' renderer.
     """
+    from . import meshes  # numpy only, and only when visuals are simplified
+
     text = files.urdf.read_text()
     out: list[str] = []
     in_collision = False
 
+    def visual(name: str, scale: float) -> Path:
+        source = files.meshes / "visual" / f"{name}.obj"
+        if cell <= 0:
+            return source
+        key = (name, scale, cell)
+        if key not in _SIMPLIFIED or not _SIMPLIFIED[key].exists():  # made once; again if someone removed it
+            target = _simplified_dir() / f"{name}_{scale:g}_{cell * 1000:g}mm.obj"
+            meshes.simplify(source, target, cell / scale)  # the cell in the mesh's own units
+            _SIMPLIFIED[key] = target
+        return _SIMPLIFIED[key]
+
     def swap(match: re.Match[str]) -> str:
-        name = match.group(1)
+        name, scale_attr = match.group(1), match.group(2) or ""
         vhacd = files.meshes / "vhacd" / f"{name}_vhacd.obj"
         if in_collision and vhacd.exists():
-            return f'filename="{vhacd}"'
-        return f'filename="{files.meshes / "visual" / (name + ".obj")}"'
+            return f'filename="{vhacd}"{scale_attr}'
+        scale = float(match.group(3).split()[0]) if match.group(3) else 1.0
+        return f'filename="{visual(name, scale)}"{scale_attr}'
 
     for line in text.splitlines(keepends=True):
         if "<collision" in line:
@@ -83,9 +120,12 @@ def pybullet_urdf_text(files: ModelFiles) -> str:
     return "".join(out)
 
 
-def write_pybullet_urdf(files: ModelFiles, folder: Path | None = None) -> Path:
-    """Write `pybullet_urdf_text` to a (temporary) folder and return the file's path."""
+def write_pybullet_urdf(files: ModelFiles, folder: Path | None = None, visual_cell: float = 0.0) -> Path:
+    """Write `pybullet_urdf_text` to a (temporary) folder and return the file's path.
+
+    `visual_cell` > 0 (metres) swaps the visual meshes for vertex-clustered copies (see `pybullet_urdf_text`).
+    """
     folder = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="egosim_pycub_"))
     path = folder / "icub_full_pybullet.urdf"
-    path.write_text(pybullet_urdf_text(files))
+    path.write_text(pybullet_urdf_text(files, visual_cell))
     return path

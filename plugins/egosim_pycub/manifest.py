@@ -27,6 +27,7 @@ MANIFEST = Manifest(
         # replay
         "physics_hz": 240.0,  # PyBullet time step; substeps per frame = physics_hz / session fps
         "position_gain": 0.3,  # PyBullet POSITION_CONTROL gain
+        "solver_iterations": 50,  # PyBullet constraint-solver iterations per physics step (its default: 50)
         "skin_radius": 0.01,  # ray length along each taxel normal (pyCub: 1 cm)
         "self_touch_only": False,  # ignore taxel rays that hit anything but the robot itself (e.g. the floor)
         "floor": True,  # a floor plane under the lowest body point
@@ -35,6 +36,8 @@ MANIFEST = Manifest(
         "vision_height": 64,
         "vision_fov_deg": 60.0,
         "vision_every": 1,  # render every n-th frame
+        "vision_renderer": "tiny",  # "tiny" (CPU TinyRenderer) or "egl" (PyBullet's EGL plugin; TinyRenderer if it fails)
+        "vision_mesh_mm": 5.0,  # vertex-clustering cell of the visual meshes the eyes see; 0 = pyCub's full meshes
         "fixate": "none",  # "none", "left_hand" or "right_hand": eyes (tilt + pans) turn to look at it
         "anaglyph_frame": -1,  # frame index of the red-cyan anaglyph on /vision/anaglyph; -1 = middle frame
     },

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from . import data
 from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
 from .skin import Skin
-from .vision import EyeCameras, anaglyph
+from .vision import EyeCameras, anaglyph, load_renderer
 
 FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
 _SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
@@ -33,7 +33,11 @@ class Replayer:
     def __init__(self, files: data.ModelFiles, kin: IcubKinematics, options: Mapping[str, Any]) -> None:
         self.files, self.kin, self.options = files, kin, dict(options)
         self.client = pb.connect(pb.DIRECT)
-        self._urdf_dir = data.write_pybullet_urdf(files).parent
+        # The EGL plugin only draws bodies loaded after it, so it is loaded first (TinyRenderer needs nothing).
+        self._renderer = load_renderer(pb, self.client, str(self.options.get("vision_renderer", "tiny")))
+        # Visual meshes only feed the eye cameras: vertex-clustered copies render ~3x faster (see `meshes`).
+        visual_cell = float(self.options.get("vision_mesh_mm", 0.0)) / 1000.0
+        self._urdf_dir = data.write_pybullet_urdf(files, visual_cell=visual_cell).parent
         self.robot = pb.loadURDF(
             str(self._urdf_dir / "icub_full_pybullet.urdf"), useFixedBase=True, physicsClientId=self.client
         )
@@ -121,6 +125,7 @@ class Replayer:
             ts = np.arange(n) / fps
         substeps = max(1, int(round(float(o["physics_hz"]) / fps)))
         pb.setTimeStep(1.0 / (fps * substeps), physicsClientId=c)
+        pb.setPhysicsEngineParameter(numSolverIterations=int(o["solver_iterations"]), physicsClientId=c)
         want = set(modalities)
         floor_h = None
         if o["floor"]:
@@ -136,7 +141,8 @@ class Replayer:
         cams = None
         if "vision" in want or o["fixate"] != "none":
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
-                              int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits)  # fmt: skip
+                              int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits,
+                              renderer=self._renderer[0])  # fmt: skip
         fix_link = FIXATE_LINK.get(o["fixate"])
         anaglyph_at = int(o["anaglyph_frame"]) if int(o["anaglyph_frame"]) >= 0 else n // 2
         anaglyph_at = min(anaglyph_at, n - 1)
@@ -223,6 +229,7 @@ class Replayer:
         tracking = np.array(stats["tracking_error_deg"])
         details: dict[str, Any] = {
             "physics_substeps": substeps,
+            "solver_iterations": int(o["solver_iterations"]),
             "floor_height_m": floor_h,
             "tracking_error_deg_mean": float(tracking.mean()) if n else 0.0,
             "tracking_error_deg_max": float(tracking.max()) if n else 0.0,
@@ -239,8 +246,12 @@ class Replayer:
                 {
                     "vision_resolution": [int(o["vision_width"]), int(o["vision_height"])],
                     "vision_seconds": round(t_vis, 3),
+                    "vision_renderer": "egl" if self._renderer[1] is not None else "tiny",
+                    "vision_mesh_mm": float(o["vision_mesh_mm"]),
                 }
             )
+            if self._renderer[2]:
+                details["vision_renderer_warning"] = self._renderer[2]
             if fix_link is not None:
                 details["hand_visible_frames"] = int(stats["hand_visible_frames"])
         return details

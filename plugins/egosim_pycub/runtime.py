@@ -16,6 +16,7 @@ from .kinematics import BODY_JOINTS, UNOBSERVED, IcubKinematics
 from .manifest import MANIFEST
 from .refine import Weights
 from .retarget import retarget_frames
+from .vision import RENDERERS
 
 FIXATE_CHOICES = ("none", "left_hand", "right_hand")
 
@@ -28,7 +29,11 @@ class PyCubEmbodiment(Embodiment):
         o = self.options
         if o["fixate"] not in FIXATE_CHOICES:
             raise InputError(f"pycub option fixate={o['fixate']!r} is not one of {FIXATE_CHOICES}")
-        for key in ("vision_width", "vision_height", "vision_every", "max_iterations"):
+        if o["vision_renderer"] not in RENDERERS:
+            raise InputError(f"pycub option vision_renderer={o['vision_renderer']!r} is not one of {RENDERERS}")
+        if not 0 <= float(o["vision_mesh_mm"]) <= 50:
+            raise InputError(f"pycub option vision_mesh_mm must be in [0, 50] mm, got {o['vision_mesh_mm']!r}")
+        for key in ("vision_width", "vision_height", "vision_every", "max_iterations", "solver_iterations"):
             if not (isinstance(o[key], int) and o[key] > 0):
                 raise InputError(f"pycub option {key} must be a positive integer, got {o[key]!r}")
         if not 0 <= float(o["limit_margin_deg"]) < 10:

@@ -4,8 +4,9 @@ Semantics follow pyCub 1.3.1: each taxel (position + outward normal in its link 
 1.05 about their centroid except the feet) casts a ray of `radius` metres along its normal; a hit on another body
 (or another link of the robot) activates it with 1 − hitFraction (1 at the surface, → 0 at `radius`). Hits on
 the taxel's own link are ignored; we also ignore its kinematic neighbours (pyCub's "allowed collisions"), which
-pyCub only uses to decide whether to cast at all, so activations do not depend on that pre-filter. All rays of
-all parts that pass the bounding-box pre-filter go into one `rayTestBatch` call.
+pyCub only uses to decide whether to cast at all, so activations do not depend on that pre-filter. Only the rays
+that can reach a box (see `Skin.compute`) are cast, all in one `rayTestBatch` call; taxel poses are transformed
+per part with one matrix product.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 #: links a skin part never reports touching (itself and its neighbours), as in pyCub
 NEIGHBOURS: dict[str, tuple[str, ...]] = {
@@ -74,8 +76,9 @@ def load_skin(cloud_dir: Path) -> list[SkinPart]:
     return parts
 
 
-def _overlap(a_min, a_max, b_min, b_max) -> bool:
-    return bool(np.all(a_min <= b_max) and np.all(b_min <= a_max))
+def _overlaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A, B) whether boxes a (A, 2, 3) and b (B, 2, 3), as (min, max) rows, overlap."""
+    return ((a[:, None, 0] <= b[None, :, 1]) & (b[None, :, 0] <= a[:, None, 1])).all(axis=2)
 
 
 class Skin:
@@ -97,62 +100,73 @@ class Skin:
             for p in self.parts
         ]
         self.tested = [link_index[n] for n in TESTED_LINKS if n in link_index]
+        self.all_links = sorted(set(link_index.values()))  # every link a ray may hit (root = -1)
+        self.ignore_tested = np.array([[link in ign for link in self.tested] for ign in self.ignore], dtype=bool)
+        self.ignore_all = np.array([[link in ign for link in self.all_links] for ign in self.ignore], dtype=bool)
         self.activations = np.zeros(self.n_taxels)
         self.rays_cast = 0
 
-    def _world(self, part_i: int, state) -> tuple[np.ndarray, np.ndarray]:
-        pos, quat = state[4], state[5]  # URDF link frame
-        rot = np.array(self.pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        part = self.parts[part_i]
-        return part.points @ rot.T + pos, part.normals @ rot.T
+    def _boxes(self, links) -> np.ndarray:
+        """(B, 2, 3) world AABBs (min, max) of robot links."""
+        pb, c = self.pb, self.client
+        return np.array([pb.getAABB(self.robot, link, physicsClientId=c) for link in links], dtype=float).reshape(
+            -1, 2, 3
+        )
 
-    def compute(self) -> np.ndarray:
-        """(N,) activations in [0, 1] for all taxels, part after part (see `offsets`)."""
+    def compute(self, taxel_filter: bool = True) -> np.ndarray:
+        """(N,) activations in [0, 1] for all taxels, part after part (see `offsets`).
+
+        Two box tests decide which rays are cast; neither changes an activation. (1) pyCub's part gate: a part is
+        probed only if its taxels' box (grown by the ray length) overlaps the box of a tested link that is not
+        its neighbour, or of another body. (2) Within a probed part, only taxels whose ray can reach some box
+        (the taxel lies inside a link's or body's box grown by the ray length) are cast: a ray that starts
+        farther than its length from every box cannot hit anything. `taxel_filter=False` skips (2) and casts
+        every ray of a probed part, as pyCub does.
+        """
         pb, c = self.pb, self.client
         self.activations[:] = 0.0
         states = pb.getLinkStates(self.robot, self.part_links.tolist(), physicsClientId=c)
-        boxes = {}
-        for link in self.tested:
-            lo, hi = pb.getAABB(self.robot, link, physicsClientId=c)
-            boxes[link] = (np.array(lo), np.array(hi))
-        others = []
-        if not self.self_touch_only:
-            for body in self.other_bodies:
-                lo, hi = pb.getAABB(body, physicsClientId=c)
-                others.append((np.array(lo), np.array(hi)))
-        starts, ends, which = [], [], []
-        for i in range(len(self.parts)):
-            pts, nrm = self._world(i, states[i])
-            lo, hi = pts.min(axis=0) - self.radius, pts.max(axis=0) + self.radius
-            near = any(_overlap(lo, hi, *box) for link, box in boxes.items() if link not in self.ignore[i]) or any(
-                _overlap(lo, hi, *box) for box in others
-            )
-            if near:
-                starts.append(pts)
-                ends.append(pts + self.radius * nrm)
-                which.append(i)
-        if not which:
+        rots = Rotation.from_quat([s[5] for s in states]).as_matrix()  # URDF link frames
+        origins = np.array([s[4] for s in states])
+        points = [p.points @ rots[i].T + origins[i] for i, p in enumerate(self.parts)]
+        r = self.radius
+        part_boxes = np.array([[pts.min(axis=0) - r, pts.max(axis=0) + r] for pts in points])  # (P, 2, 3)
+        others = np.zeros((0, 2, 3))
+        if not self.self_touch_only and self.other_bodies:
+            others = np.array([pb.getAABB(b, physicsClientId=c) for b in self.other_bodies], dtype=float)
+        near_other = _overlaps(part_boxes, others)  # (P, O)
+        gate = (_overlaps(part_boxes, self._boxes(self.tested)) & ~self.ignore_tested).any(axis=1)
+        probed = np.flatnonzero(gate | near_other.any(axis=1))
+        if not len(probed):
+            return self.activations
+        every_link = self._boxes(self.all_links)
+        near_link = _overlaps(part_boxes, every_link) & ~self.ignore_all  # (P, L)
+        starts, ends, rows = [], [], []
+        for i in probed:
+            boxes = np.concatenate([every_link[near_link[i]], others[near_other[i]]])
+            pts = points[i]
+            inside = (pts[:, None, :] >= boxes[None, :, 0] - r) & (pts[:, None, :] <= boxes[None, :, 1] + r)
+            cast = np.flatnonzero(inside.all(axis=2).any(axis=1)) if taxel_filter else np.arange(len(pts))
+            if len(cast):
+                starts.append(pts[cast])
+                ends.append(pts[cast] + r * (self.parts[i].normals[cast] @ rots[i].T))
+                rows.extend((i, int(self.offsets[i] + j)) for j in cast)
+        if not rows:
             return self.activations
         froms, tos = np.vstack(starts), np.vstack(ends)
         hits = []
         for k in range(0, len(froms), 16000):  # PyBullet's per-call ray limit
             hits.extend(pb.rayTestBatch(froms[k : k + 16000], tos[k : k + 16000], numThreads=0, physicsClientId=c))
         self.rays_cast += len(froms)
-        row = 0
-        for i in which:
-            n = len(self.parts[i].points)
-            base = self.offsets[i]
-            for j, hit in enumerate(hits[row : row + n]):
-                body, link, fraction = hit[0], hit[1], hit[2]
-                if body < 0:
+        for (i, taxel), (body, link, fraction, *_) in zip(rows, hits):
+            if body < 0:
+                continue
+            if body == self.robot:
+                if link in self.ignore[i]:
                     continue
-                if body == self.robot:
-                    if link in self.ignore[i]:
-                        continue
-                elif self.self_touch_only:
-                    continue
-                self.activations[base + j] = 1.0 - fraction
-            row += n
+            elif self.self_touch_only:
+                continue
+            self.activations[taxel] = 1.0 - fraction
         return self.activations
 
     def part_slices(self) -> dict[str, slice]:

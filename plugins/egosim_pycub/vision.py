@@ -1,11 +1,17 @@
-"""Headless binocular eye cameras from pyCub's `*_eye_pupil` links (PyBullet TinyRenderer), gaze fixation, anaglyph.
+"""Headless binocular eye cameras from pyCub's `*_eye_pupil` links (TinyRenderer or EGL), gaze fixation, anaglyph.
 
 pyCub's own eye view needs its Open3D window; headless we render with `getCameraImage`: the camera sits 3.5 cm
 in front of the pupil link origin (the pupil mesh is 3 cm in front of it) and looks along the pupil's gaze axis,
 with the head's up as the image up.
+
+Renderers: PyBullet's CPU TinyRenderer, whose cost grows with the scene's triangle count (hence the simplified
+visual meshes, see `meshes`), or PyBullet's EGL renderer plugin (OpenGL). Without a GPU, EGL runs on Mesa's
+llvmpipe software rasteriser, about 3x slower than TinyRenderer on the same meshes, so TinyRenderer is the default.
 """
 
 from __future__ import annotations
+
+import importlib.util
 
 import numpy as np
 
@@ -13,6 +19,28 @@ from .analytic import subproblem1, subproblem2
 
 EYES = ("l_eye_pupil", "r_eye_pupil")
 PUPIL_OFFSET = 0.035  # metres in front of the pupil link origin
+
+
+RENDERERS = ("tiny", "egl")
+
+
+def load_renderer(pb, client: int, choice: str) -> tuple[int, int | None, str | None]:
+    """(getCameraImage renderer, EGL plugin id or None, warning or None) for `choice` in RENDERERS.
+
+    "egl" loads PyBullet's eglRenderer plugin into this client; when that fails it falls back to TinyRenderer
+    and says why in the warning (the replay puts it in the report)."""
+    if choice != "egl":
+        return pb.ER_TINY_RENDERER, None, None
+    spec = importlib.util.find_spec("eglRenderer")
+    if spec is None or spec.origin is None:
+        return pb.ER_TINY_RENDERER, None, "EGL renderer plugin not found in this PyBullet build; used TinyRenderer"
+    try:
+        plugin = pb.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
+    except pb.error as exc:  # e.g. no EGL library on the machine
+        return pb.ER_TINY_RENDERER, None, f"EGL renderer plugin failed to load ({exc}); used TinyRenderer"
+    if plugin < 0:
+        return pb.ER_TINY_RENDERER, None, "EGL renderer plugin failed to load (no EGL display); used TinyRenderer"
+    return pb.ER_BULLET_HARDWARE_OPENGL, plugin, None
 
 
 def _rotation(pb, quat) -> np.ndarray:
@@ -23,8 +51,10 @@ class EyeCameras:
     """Renders both eyes of a PyBullet robot; `fixate(target)` turns eyes_tilt and the two pans towards a point."""
 
     def __init__(self, pb, client: int, robot: int, link_index: dict[str, int], joint_index: dict[str, int],
-                 width: int, height: int, fov_deg: float, limits: dict[str, tuple[float, float]]) -> None:  # fmt: skip
+                 width: int, height: int, fov_deg: float, limits: dict[str, tuple[float, float]],
+                 renderer: int | None = None) -> None:  # fmt: skip
         self.pb, self.client, self.robot = pb, client, robot
+        self.renderer = pb.ER_TINY_RENDERER if renderer is None else renderer
         self.links = [link_index[e] for e in EYES]
         self.joint_index = joint_index
         self.width, self.height = width, height
@@ -51,7 +81,7 @@ class EyeCameras:
         view = pb.computeViewMatrix(cam.tolist(), (cam + gaze).tolist(), up.tolist(), physicsClientId=self.client)
         flags = pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else pb.ER_NO_SEGMENTATION_MASK
         _, _, rgba, _, seg = pb.getCameraImage(
-            self.width, self.height, view, self.projection, renderer=pb.ER_TINY_RENDERER, flags=flags,
+            self.width, self.height, view, self.projection, renderer=self.renderer, flags=flags,
             physicsClientId=self.client,
         )  # fmt: skip
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()

@@ -61,3 +61,19 @@ def test_floor_touch_and_self_touch_only(replayer, files, pose, standing):
     finally:
         for body in range(pb.getNumBodies(physicsClientId=replayer.client) - 1, 0, -1):
             pb.removeBody(pb.getBodyUniqueId(body, physicsClientId=replayer.client), physicsClientId=replayer.client)
+
+
+def test_taxel_filter_matches_casting_every_ray(replayer, skin, pose, standing):
+    """The per-taxel box filter only skips rays that cannot hit: same activations as casting every ray."""
+    for q in (pose(l_hip_pitch=80, l_shoulder_roll=10, l_elbow=40, r_shoulder_roll=40),
+              pose(r_hip_pitch=80, r_shoulder_roll=10, r_elbow=40, l_shoulder_roll=40)):  # fmt: skip
+        replayer._set_pose(standing, q)
+        rays_before = skin.rays_cast
+        filtered = skin.compute().copy()
+        rays_filtered = skin.rays_cast - rays_before
+        every = skin.compute(taxel_filter=False).copy()
+        rays_every = skin.rays_cast - rays_before - rays_filtered
+        assert np.count_nonzero(every) > 10
+        assert rays_filtered < rays_every
+        differ = np.abs(filtered - every) > 0.01
+        assert differ.sum() <= 1, np.flatnonzero(differ)  # Bullet's convex ray test may differ on a grazing ray

@@ -64,3 +64,54 @@ def test_both_eyes_and_anaglyph(replayer, cams):
     mixed = anaglyph(left, right)
     np.testing.assert_array_equal(mixed[..., 0], left[..., 0])
     np.testing.assert_array_equal(mixed[..., 1:], right[..., 1:])
+
+
+def test_egl_renderer_shows_the_fixated_hand_or_falls_back(files, kin, pose):
+    """PyBullet's EGL plugin (Mesa's software EGL headless); when it cannot load, TinyRenderer and a warning."""
+    from egosim_pycub.manifest import MANIFEST
+    from egosim_pycub.replay import Replayer
+    from egosim_pycub.vision import EyeCameras
+
+    # own client: the plugin takes over all renders of its client, and draws only bodies loaded after it
+    rep = Replayer(files, kin, {**MANIFEST.default_options, "vision_renderer": "egl"})
+    try:
+        renderer, plugin, warning = rep._renderer
+        if plugin is None:
+            assert renderer == pb.ER_TINY_RENDERER and "TinyRenderer" in warning
+            pytest.skip(f"EGL unavailable here: {warning}")
+        assert renderer == pb.ER_BULLET_HARDWARE_OPENGL and warning is None
+        root = np.array([0.0, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0])
+        rep._set_pose(root, pose(l_shoulder_pitch=-60, l_shoulder_roll=30, l_elbow=100), eyes=np.zeros(3))
+        cam = EyeCameras(pb, rep.client, rep.robot, rep.link_index, rep.joint_index, 48, 48, 60.0, rep.limits,
+                         renderer=renderer)  # fmt: skip
+        hand = np.array(pb.getLinkState(rep.robot, rep.link_index["l_hand"], computeForwardKinematics=1,
+                                        physicsClientId=rep.client)[0])  # fmt: skip
+        cam.fixate(hand)
+        rgb, seg = cam.render(0, segmentation=True)
+        assert rgb.shape == (48, 48, 3) and rgb.std() > 5
+        hand_mask = np.isin(seg, [rep.robot + ((rep.link_index[n] + 1) << 24) for n in rep.link_index
+                                  if n.startswith("l_hand")])  # fmt: skip
+        assert hand_mask.sum() > 100
+        assert np.abs(rgb[hand_mask].astype(int).mean(axis=0) - rgb[~hand_mask].astype(int).mean(axis=0)).sum() > 20
+    finally:
+        rep.close()
+
+
+def test_egl_failure_falls_back_to_tinyrenderer_with_a_warning():
+    from types import SimpleNamespace
+
+    from egosim_pycub.vision import load_renderer
+
+    def refusing(*_, **__):
+        return -1
+
+    def raising(*_, **__):
+        raise pb.error("cannot load EGL")
+
+    for load in (refusing, raising):
+        fake = SimpleNamespace(ER_TINY_RENDERER=pb.ER_TINY_RENDERER, ER_BULLET_HARDWARE_OPENGL=pb.ER_BULLET_HARDWARE_OPENGL,
+                               error=pb.error, loadPlugin=load)  # fmt: skip
+        renderer, plugin, warning = load_renderer(fake, 0, "egl")
+        assert renderer == pb.ER_TINY_RENDERER and plugin is None
+        assert "EGL" in warning and "TinyRenderer" in warning
+    assert load_renderer(pb, 0, "tiny") == (pb.ER_TINY_RENDERER, None, None)
