@@ -3,11 +3,14 @@
     .venv/bin/python bench/bench_emfant.py [--speed-seconds 10] [--frames N] [--json out.json]
 
 1. Speed (same process, same IK trajectory, variants interleaved, best of `--repeats`): the 1 kHz PD-tracked
-   simulation with 162 muscles and the skin (contacts logged every step and spread onto ~5,000 receptors at
-   1 kHz) against the same body without muscles/tendons and without skin. Native `mj_step` rates of both models
-   show how much is physics and how much is our Python control loop.
+   simulation, per-step Python computed-torque loop (`tracking.PDTracker`) against the engine PD
+   (`tracking_engine.EngineTracker`: MuJoCo actuators, Python at 200 Hz), each with 162 muscles and the skin
+   (contacts logged every step and spread onto ~5,000 receptors at 1 kHz), with 162 muscles and streams at the
+   session rate (the default), and for the same body without muscles/tendons. Native `mj_step` rates of each
+   model show how much is physics and how much is our control loop.
 2. Accuracy on the bundled synthetic infant session (keypoint MAE through the dynamics, against the noisy input
-   the pipeline compares with and against the clean ground truth).
+   the pipeline compares with and against the clean ground truth) for the default (engine, residual root), the
+   floor-carried root (`root_assist: floor`) and the Python loop.
 3. Stability through the pose2sim demo TRC (an adult balancing; Y-up mm, read with `egosim.io.read_input`).
 Results go to stdout (and `--json`); docs/benchmarks/emfant.md records a run.
 """
@@ -30,8 +33,10 @@ from egosim.plugin import Motion  # noqa: E402
 from egosim.session import Session, load_session  # noqa: E402
 from egosim_emfant.embodiment import EmfantEmbodiment  # noqa: E402
 from egosim_emfant.model import build_model  # noqa: E402
+from egosim_emfant.registration import apply_offsets  # noqa: E402
 from egosim_emfant.skin import build_skin  # noqa: E402
 from egosim_emfant.tracking import PDTracker  # noqa: E402
+from egosim_emfant.tracking_engine import EngineTracker  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "service" / "egosim" / "samples"
@@ -68,62 +73,102 @@ def native_rate(m: mujoco.MjModel, qpos: np.ndarray, steps: int = 2000) -> float
     return steps / (time.perf_counter() - t)
 
 
+def _skin_cost(im, rec, skin) -> tuple[float, int]:
+    """Seconds to spread every logged contact set onto the receptors, and the active receptors in total."""
+    d = mujoco.MjData(im.model)
+    active = 0
+    t = time.perf_counter()
+    for q, contacts in zip(rec.qpos, rec.contacts):
+        if len(contacts) == 0:
+            continue  # nothing touches: no receptor fires
+        d.qpos[:] = q
+        mujoco.mj_kinematics(im.model, d)
+        ids, _values, _totals = skin.touch(im.model, d, contacts)
+        active += len(ids)
+    return time.perf_counter() - t, active
+
+
+#: (name, model, tracker, output rate, skin): the same 1 kHz physics, Python loop vs engine PD, streams at the
+#: session rate (the default) or at every step with the skin expanded at 1 kHz.
+VARIANTS = (
+    ("python_full_1khz_skin", "full", "python", 1000.0, True),
+    ("engine_full_1khz_skin", "full", "engine", 1000.0, True),
+    ("python_full", "full", "python", None, False),
+    ("engine_full", "full", "engine", None, False),
+    ("python_bare", "bare", "python", None, False),
+    ("engine_bare", "bare", "engine", None, False),
+)
+
+
 def speed(session: Session, seconds: float, repeats: int) -> dict:
     frames = min(session.n_frames, int(seconds * session.fps) + 1)
     s = session.slice(0, frames)
     body = EmfantEmbodiment(calibrate(s), {"skin_sensors": 0})
-    r = body.retarget(_motion(s))  # IK trajectory and the full model (floor, registered sites)
-    full = r.state["sim"]
-    cal = body.calibration
-    floor = r.details["floor_height_m"]
-    bare = build_model(cal, muscles=False, tendons=False, floor_z=floor, shoulder_drop=r.state["shoulder_drop"])
-    skin = build_skin(full.model, 5000)
+    r = body.retarget(_motion(s))  # IK trajectory, floor and registered sites of a real job
+    cal, kin = body.calibration, body.kinematic
+    floor, drop = r.details["floor_height_m"], r.state["shoulder_drop"]
+    models = {}
+    for name, tendons in (("full", True), ("bare", False)):
+        for engine in (False, True):
+            im = build_model(cal, muscles=tendons, tendons=tendons, floor_z=floor, shoulder_drop=drop,
+                             lengthranges=kin.lengthranges, pd_actuators=engine)  # fmt: skip
+            apply_offsets(im, r.state["site_offsets"])
+            models[(name, engine)] = im
+    skin = build_skin(models[("full", False)].model, 5000)
     qpos, times = r.state["ik_qpos"], s.timestamps
     sim_seconds = float(times[-1] - times[0])
     best: dict[str, dict] = {}
     for _ in range(repeats):
-        for name in ("full", "bare"):
-            im = full if name == "full" else bare
-            tracker = PDTracker(im, log_contacts=(name == "full"))
+        for name, kind, tracker_name, rate, with_skin in VARIANTS:
+            im = models[(kind, tracker_name == "engine")]
+            if tracker_name == "engine":
+                tracker = EngineTracker(im, root_assist="residual", log_contacts=with_skin or kind == "full")
+            else:
+                tracker = PDTracker(im, root_assist="residual", log_contacts=with_skin or kind == "full")
             t0 = time.perf_counter()
-            rec = tracker.run(times, qpos, 1000.0 if name == "full" else session.fps)
+            rec = tracker.run(times, qpos, rate or session.fps)
             t_sim = time.perf_counter() - t0
-            t_touch = 0.0
-            active = 0
-            if name == "full":  # skin expanded for every logged 1 kHz sample
-                d = mujoco.MjData(im.model)
-                t1 = time.perf_counter()
-                for q, contacts in zip(rec.qpos, rec.contacts):
-                    if len(contacts) == 0:
-                        continue  # nothing touches: no receptor fires
-                    d.qpos[:] = q
-                    mujoco.mj_kinematics(im.model, d)
-                    ids, _values, _totals = skin.touch(im.model, d, contacts)
-                    active += len(ids)
-                t_touch = time.perf_counter() - t1
+            t_touch, active = _skin_cost(im, rec, skin) if with_skin else (0.0, 0)
             total = t_sim + t_touch
             result = {
                 "sim_seconds_simulated": round(sim_seconds, 3),
                 "steps": rec.steps,
+                "output_rate_hz": rate or session.fps,
                 "wall_sim_s": round(t_sim, 3),
                 "wall_touch_s": round(t_touch, 3),
                 "x_real_time_sim": round(sim_seconds / t_sim, 2),
                 "x_real_time_total": round(sim_seconds / total, 2),
                 "steps_per_s_tracked": round(rec.steps / t_sim),
+                "tracking_rms_deg": round(rec.tracking_rms_deg, 3),
+                "keypoint_mae_mm_vs_input": round(
+                    evaluate(s.positions, rec.frame_keypoints, reference_confidence=s.confidence).mae_position_mm, 2
+                ),
                 "stable": rec.stable,
                 "nu": int(im.model.nu),
                 "ntendon": int(im.model.ntendon),
             }
-            if name == "full":
+            if tracker_name == "engine":  # time inside mj_step, measured in the same run
+                result["wall_physics_s"] = round(tracker.physics_seconds, 3)
+                result["physics_share"] = round(tracker.physics_seconds / t_sim, 3)
+                result["x_real_time_physics_only"] = round(sim_seconds / tracker.physics_seconds, 2)
+            if with_skin:
                 result["skin_sensors"] = skin.count
                 result["touch_active_per_sample"] = round(active / max(len(rec.contacts), 1), 1)
                 result["contacts_per_step"] = round(float(np.mean([len(c) for c in rec.contacts])), 2)
             if name not in best or result["x_real_time_total"] > best[name]["x_real_time_total"]:
                 best[name] = result
-    for name, im in (("full", full), ("bare", bare)):
+    for (kind, engine), im in models.items():
         rates = [native_rate(im.model, qpos[0]) for _ in range(repeats)]
-        best[name]["native_mj_step_per_s"] = round(max(rates))
+        best[f"native_mj_step_per_s_{kind}_{'engine' if engine else 'python'}_model"] = round(max(rates))
     return best
+
+
+#: Whole-session runs: the default (engine PD, residual root), the floor-carried mode, and the Python loop.
+ACCURACY_RUNS = (
+    ("engine_residual", {}),
+    ("engine_floor", {"root_assist": "floor"}),
+    ("python_residual", {"tracker": "python"}),
+)
 
 
 def accuracy(noisy: Session, clean: Session | None, options: dict) -> dict:
@@ -152,6 +197,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--frames", type=int, default=None, help="frames of the synthetic session (default: all)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--speed-only", action="store_true", help="skip the accuracy and pose2sim runs")
     args = ap.parse_args()
     results: dict = {"load_average_start": load_average(), "mujoco": mujoco.__version__}
     noisy_path, clean_path = SAMPLES / "synthetic_infant.npz", SAMPLES / "synthetic_infant_clean.npz"
@@ -162,10 +208,14 @@ def main() -> None:
     print("speed ...", flush=True)
     results["speed"] = speed(noisy, args.speed_seconds, args.repeats)
     print(json.dumps(results["speed"], indent=1), flush=True)
-    print("accuracy on the synthetic infant ...", flush=True)
-    results["synthetic_infant"] = accuracy(noisy, clean, {})
-    print(json.dumps({k: v for k, v in results["synthetic_infant"].items() if k != "per_keypoint_mae_mm"}, indent=1))
-    if POSE2SIM_TRC.exists():
+    for label, options in () if args.speed_only else ACCURACY_RUNS:
+        print(f"accuracy on the synthetic infant, {label} ...", flush=True)
+        results[f"synthetic_infant_{label}"] = accuracy(noisy, clean, options)
+        shown = {k: v for k, v in results[f"synthetic_infant_{label}"].items() if k != "per_keypoint_mae_mm"}
+        print(json.dumps(shown, indent=1), flush=True)
+    if args.speed_only:
+        pass
+    elif POSE2SIM_TRC.exists():
         from egosim.io import read_input
 
         print("pose2sim demo ...", flush=True)

@@ -48,12 +48,14 @@ def supine_joint_motion(im: InfantModel, n_frames: int, fps: float, seed: int = 
     return q
 
 
-def lowest_point(m: mujoco.MjModel, d: mujoco.MjData) -> float:
-    """Lowest z of the body's collision geoms (capsules, spheres, boxes) in the current kinematics."""
+def lowest_point(m: mujoco.MjModel, d: mujoco.MjData, bodies: set[int] | None = None) -> float:
+    """Lowest z of the body's collision geoms (capsules, spheres, boxes) in the current kinematics, optionally
+    only those of the given body ids."""
     low = np.inf
     for g in range(m.ngeom):
-        if m.geom_bodyid[g] == 0 or m.geom_contype[g] == 0:
-            continue
+        b = int(m.geom_bodyid[g])
+        if b == 0 or m.body_mocapid[b] >= 0 or m.geom_contype[g] == 0 or (bodies is not None and b not in bodies):
+            continue  # world and mocap geoms are the surroundings
         size, pos, mat = m.geom_size[g], d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
         kind = m.geom_type[g]
         if kind == mujoco.mjtGeom.mjGEOM_SPHERE:

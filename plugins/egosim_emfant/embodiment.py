@@ -19,6 +19,15 @@ from egosim_emfant.model import InfantModel, build_model
 from egosim_emfant.registration import apply_offsets, shoulder_drop, site_offsets
 from egosim_emfant.streams import write_streams
 from egosim_emfant.tracking import ROOT_ASSIST, PDTracker, smooth_reference
+from egosim_emfant.tracking_engine import ENGINE_ROOT_ASSIST, EngineTracker
+
+TRACKERS = ("engine", "python")
+#: The back of a supine infant: what rests on the mattress in root_assist "floor".
+BACK_BODIES = ("pelvis", "abdomen", "thorax", "head")
+#: The mattress surface sits this far above the back's lowest reference point, so that the soft contact carries
+#: the weight near the reference pose instead of only after the body has sunk (measured: 2 mm took the synthetic
+#: session's floor-mode MAE from 7.4 to 6.6 mm over 10 s at a 0.5 body-weight bound).
+MATTRESS_PRELOAD_M = 0.002
 
 #: A hinge within this margin of a limit counts as a limit hit (quality flag), as in MIMo's proprioception.
 LIMIT_MARGIN_RAD = np.radians(2.0)
@@ -30,8 +39,17 @@ class EmfantEmbodiment(Embodiment):
     def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
         super().__init__(calibration, options)
         o = self.options
-        if o["root_assist"] not in ROOT_ASSIST:
-            raise InputError(f"option root_assist must be one of {list(ROOT_ASSIST)}, got {o['root_assist']!r}")
+        if o["tracker"] not in TRACKERS:
+            raise InputError(f"option tracker must be one of {list(TRACKERS)}, got {o['tracker']!r}")
+        allowed = ENGINE_ROOT_ASSIST if o["tracker"] == "engine" else ROOT_ASSIST
+        if o["root_assist"] not in allowed:
+            raise InputError(
+                f"option root_assist must be one of {list(allowed)} with tracker {o['tracker']!r}, got {o['root_assist']!r}"
+            )
+        if not (0.0 <= float(o["root_limit_body_weights"]) <= 10.0):
+            raise InputError(f"option root_limit_body_weights must be in [0, 10], got {o['root_limit_body_weights']!r}")
+        if not (10.0 <= float(o["control_rate_hz"]) <= 1000.0):
+            raise InputError(f"option control_rate_hz must be in [10, 1000], got {o['control_rate_hz']!r}")
         rate = o["output_rate_hz"]
         if rate is not None and not (0 < float(rate) <= 1000):
             raise InputError(f"option output_rate_hz must be in (0, 1000] or null, got {rate!r}")
@@ -61,18 +79,30 @@ class EmfantEmbodiment(Embodiment):
         floor = o["floor_height_m"]
         if floor is None:
             floor = self._auto_floor(ik.qpos)
+        engine = o["tracker"] == "engine"
         sim = build_model(self.calibration, muscles=bool(o["muscles"]), floor_z=float(floor),
-                          lengthranges=self.kinematic.lengthranges, shoulder_drop=drop)  # fmt: skip
+                          lengthranges=self.kinematic.lengthranges, shoulder_drop=drop, pd_actuators=engine)  # fmt: skip
         apply_offsets(sim, offsets)
         rate = float(o["output_rate_hz"] or motion.fps)
         rate = min(rate, 1000.0)
-        tracker = PDTracker(sim, float(o["pd_frequency_hz"]), float(o["pd_damping_ratio"]), o["root_assist"],
-                            log_contacts=int(o["skin_sensors"]) > 0)  # fmt: skip
+        gains = (float(o["pd_frequency_hz"]), float(o["pd_damping_ratio"]), o["root_assist"])
+        log_contacts = int(o["skin_sensors"]) > 0
+        if engine:
+            steps = max(1, int(round(1.0 / (float(o["control_rate_hz"]) * sim.model.opt.timestep))))
+            tracker = EngineTracker(sim, *gains, log_contacts=log_contacts, control_steps=steps,
+                                    root_limit_body_weights=float(o["root_limit_body_weights"]),
+                                    root_lever_m=float(self.calibration.trunk_length))  # fmt: skip
+        else:
+            tracker = PDTracker(sim, *gains, log_contacts=log_contacts)
         t1 = time.perf_counter()
         reference = smooth_reference(ik.qpos, motion.fps, o["reference_lowpass_hz"])
         reference[:, sim.qpos_adr] = sim.coupled_hinges(np.clip(reference[:, sim.qpos_adr], *sim.hinge_ranges().T))
-        rec = tracker.run(np.asarray(motion.timestamps), reference, rate,
-                          progress=lambda f, msg="": progress(0.3 + 0.7 * f, msg))  # fmt: skip
+        support = self._back_heights(reference) if engine and o["root_assist"] == "floor" else None
+        run_progress = lambda f, msg="": progress(0.3 + 0.7 * f, msg)  # noqa: E731
+        if engine:
+            rec = tracker.run(np.asarray(motion.timestamps), reference, rate, run_progress, support_z=support)
+        else:
+            rec = tracker.run(np.asarray(motion.timestamps), reference, rate, run_progress)
         dyn_seconds = time.perf_counter() - t1
         hinges = rec.frame_qpos[:, sim.qpos_adr]
         ranges = sim.hinge_ranges()
@@ -82,7 +112,7 @@ class EmfantEmbodiment(Embodiment):
             "segments": len(sim.segment_names),
             "dof": len(sim.joint_names),
             "muscle_tendon_units": int(sim.model.ntendon),
-            "muscle_actuators": int(sim.model.nu),
+            "muscle_actuators": sim.n_muscles,
             "couplings": int(sim.model.neq),
             "body_mass_kg": round(float(sim.model.body_mass.sum()), 4),
             "ik_seconds": round(ik_seconds, 3),
@@ -97,6 +127,7 @@ class EmfantEmbodiment(Embodiment):
             "root_tracking_error_mm": _round(rec.root_error_mm),
             "root_assist": o["root_assist"],
             "root_residual_body_weights": _round(rec.root_residual_body_weights),
+            "tracker": o["tracker"],
             "pd_gains": {"kp_per_s2": round(tracker.kp, 1), "kd_per_s": round(tracker.kd, 2)},
             "floor_height_m": round(float(floor), 5),
             "shoulder_drop_m": round(drop, 4),
@@ -104,6 +135,12 @@ class EmfantEmbodiment(Embodiment):
             "output_rate_hz": rate,
             "stable": rec.stable,
         }
+        if engine:
+            details["control_rate_hz"] = round(1.0 / (tracker.control_steps * sim.model.opt.timestep), 2)
+            details.update({k: _round(v) for k, v in tracker.root_stats.items()})
+            if o["root_assist"] == "floor":
+                details["root_limit_body_weights"] = float(o["root_limit_body_weights"])
+                details["mattress_travel_mm"] = _round(1000.0 * float(np.ptp(np.percentile(support, [5, 95]))))
         if not rec.stable:
             details["unstable_after_s"] = round(rec.sim_seconds, 3)
         joint_positions = hinges
@@ -137,6 +174,18 @@ class EmfantEmbodiment(Embodiment):
         offsets = site_offsets(self.kinematic, first.qpos, pos[::stride], weights[::stride])
         apply_offsets(self.kinematic, offsets)
         return drop, offsets
+
+    def _back_heights(self, qpos: np.ndarray) -> np.ndarray:
+        """Per frame, the lowest point of the back (trunk and head) in the reference: where the mattress goes."""
+        m = self.kinematic.model
+        d = mujoco.MjData(m)
+        back = {m.body(b).id for b in BACK_BODIES}
+        out = np.empty(len(qpos))
+        for i, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            out[i] = lowest_point(m, d, back)
+        return out + MATTRESS_PRELOAD_M
 
     def _auto_floor(self, qpos: np.ndarray) -> float:
         """1 mm below the lowest body point over the IK trajectory: the body may rest on it but never starts in it."""

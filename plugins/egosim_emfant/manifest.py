@@ -21,8 +21,13 @@ MANIFEST = Manifest(
         "muscles": True,  # 162 muscle actuators (passive during PD tracking); False keeps the tendons only
         "skin_sensors": 5000,  # 0 switches the skin off
         "self_touch_only": False,  # ignore floor contacts in the touch stream
-        "root_assist": "residual",  # "residual": PD wrench on the free root (reported); "none": pure physics
-        "pd_frequency_hz": 12.0,  # natural frequency of the joint-space PD (computed-torque form)
+        "tracker": "engine",  # "engine": PD in MuJoCo actuators, Python at control_rate_hz; "python": per-step loop
+        "control_rate_hz": 200.0,  # engine tracker: reference, gains and feed-forward updates (physics stays 1 kHz)
+        # "residual": PD + feed-forward wrench on the free root (holds the body up; reported); "floor" (engine only):
+        # a mattress under the back carries the weight, root help bounded by root_limit_body_weights; "pd"; "none"
+        "root_assist": "residual",
+        "root_limit_body_weights": 0.5,  # "floor": bound per axis on the root force (torque: × trunk length)
+        "pd_frequency_hz": 12.0,  # natural frequency of the joint-space PD (inertia-scaled)
         "pd_damping_ratio": 1.0,
         "reference_lowpass_hz": None,  # zero-phase low-pass of the IK trajectory before tracking (None = off)
         "ik_iterations": 12,

@@ -40,6 +40,7 @@ def build_mjcf(
     tendons: bool = True,
     lengthranges: Mapping[str, tuple[float, float]] | None = None,
     floor_z: float = 0.0,
+    pd_actuators: bool = False,
 ) -> str:
     root = ET.Element("mujoco", model="emfant_infant")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
@@ -61,6 +62,14 @@ def build_mjcf(
 
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", name="sun", pos="0 0 3", dir="0 0 -1", directional="true")
+    if pd_actuators:  # the root's reference pose, moved by the tracker (mocap bodies carry no mass, no contact)
+        ref = ET.SubElement(world, "body", name="root_reference", mocap="true")
+        ET.SubElement(ref, "site", name="root_reference", group="5")
+        # a mattress under the back whose surface the tracker can move to where the data put the back
+        # (root_assist "floor"); parked far below otherwise. Its top face is the body's frame origin.
+        support = ET.SubElement(world, "body", name="support", mocap="true", pos=_f(0, 0, -5.0))
+        ET.SubElement(support, "geom", name="support", type="box", size=_f(1.0, 1.0, 0.3), pos=_f(0, 0, -0.3), mass="0",
+                      material="floor", **FLOOR)  # fmt: skip
     ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.05", pos=_f(0, 0, floor_z), material="floor",
                   **FLOOR)  # fmt: skip
 
@@ -75,6 +84,8 @@ def build_mjcf(
         elements[name] = body
         if seg.parent == "world":
             ET.SubElement(body, "freejoint", name="root")
+            if pd_actuators:
+                ET.SubElement(body, "site", name="root_frame", group="5")
         for spec in joints_by_body.get(name, []):
             side = seg.side
             axis = mirror_axis(spec.axis, side)
@@ -124,14 +135,29 @@ def build_mjcf(
                 ET.SubElement(ten, "site", site=muscle_site_name(side, spec.name, index))
                 index += 1
 
+    actuator = ET.SubElement(root, "actuator")
     if muscles and tendons:
-        actuator = ET.SubElement(root, "actuator")
         for side, spec in all_muscles():
             name = f"{side}_{spec.name}"
             attrs = {"name": name, "tendon": name, "ctrlrange": "0 1", "force": "-1", "scale": "200"}
             if lengthranges and name in lengthranges:
                 attrs["lengthrange"] = _f(*lengthranges[name])
             ET.SubElement(actuator, "muscle", **attrs)
+    if pd_actuators:
+        # joint-space PD evaluated inside the engine (tracking_engine.py): force = kp·ctrl − kp·q − kv·q̇, with
+        # kp, kv rewritten at the control rate (inertia-scaled) and ctrl = q_ref + (kv/kp)·q̇_ref; implicitfast
+        # integrates the kv term implicitly, so stiff gains stay stable at 1 kHz
+        for spec in all_joints(age_months):
+            ET.SubElement(actuator, "general", name=f"pd_{spec.name}", joint=spec.name, gaintype="fixed",
+                          biastype="affine", gainprm="1", biasprm="0 -1 -1", ctrllimited="false",
+                          group="5")  # fmt: skip
+        # root PD: site transmission relative to the reference frame, 3 translations and 3 rotations
+        for i, axis in enumerate(("tx", "ty", "tz", "rx", "ry", "rz")):
+            gear = ["0"] * 6
+            gear[i] = "1"
+            ET.SubElement(actuator, "general", name=f"pd_root_{axis}", site="root_frame", refsite="root_reference",
+                          gear=" ".join(gear), gaintype="fixed", biastype="affine", gainprm="1", biasprm="0 -1 -1",
+                          ctrllimited="false", forcelimited="false", group="5")  # fmt: skip
 
     sensor = ET.SubElement(root, "sensor")
     ET.SubElement(sensor, "accelerometer", name="vestibular_acc", site="vestibular")

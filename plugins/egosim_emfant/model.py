@@ -36,6 +36,13 @@ class InfantModel:
     master_of: dict[int, tuple[int, float]]  # hinge index -> (master hinge index, coefficient)
     lengthranges: dict[str, tuple[float, float]]
     has_muscles: bool
+    pd_actuator: np.ndarray | None = None  # (37,) actuator id of each hinge's engine PD, None when built without
+    root_actuator: np.ndarray | None = None  # (6,) root PD actuators (x, y, z, rx, ry, rz in the reference frame)
+
+    @property
+    def n_muscles(self) -> int:
+        """Muscle actuators come first (ids 0..n_muscles-1); engine PD actuators, if any, follow."""
+        return len(self.tendon_names) if self.has_muscles else 0
 
     @property
     def independent(self) -> list[int]:
@@ -60,6 +67,7 @@ def build_model(
     floor_z: float = -10.0,
     lengthranges: dict[str, tuple[float, float]] | None = None,
     shoulder_drop: float = 0.0,
+    pd_actuators: bool = False,
 ) -> InfantModel:
     """Compile the infant. The floor is static geometry (MuJoCo does not move world geoms at run time), so a
     model for a session is compiled with its floor height; pass the `lengthranges` of an earlier build to skip
@@ -69,7 +77,8 @@ def build_model(
     if ranges is None:
         bare = mujoco.MjModel.from_xml_string(build_mjcf(layout, cal.age_months, muscles=False))
         ranges = sample_lengthranges(bare)
-    xml = build_mjcf(layout, cal.age_months, muscles=muscles, tendons=tendons, lengthranges=ranges, floor_z=floor_z)
+    xml = build_mjcf(layout, cal.age_months, muscles=muscles, tendons=tendons, lengthranges=ranges, floor_z=floor_z,
+                     pd_actuators=pd_actuators)  # fmt: skip
     model = mujoco.MjModel.from_xml_string(xml)
     names = [j.name for j in all_joints(cal.age_months)]
     # model order of hinges is body order; keep that so arrays line up with qpos
@@ -80,8 +89,14 @@ def build_model(
     idx = {n: i for i, n in enumerate(order)}
     master_of = {idx[c.dependent]: (idx[c.master], c.coef) for c in couplings()}
     tendon_names = [f"{side}_{spec.name}" for side, spec in all_muscles()] if tendons else []
+    pd = np.array([model.actuator(f"pd_{n}").id for n in order]) if pd_actuators else None
+    root = (
+        np.array([model.actuator(f"pd_root_{a}").id for a in ("tx", "ty", "tz", "rx", "ry", "rz")])
+        if pd_actuators
+        else None
+    )
     return InfantModel(model, layout, xml, order, segment_names(), tendon_names, qadr, dadr, sites, master_of, ranges,
-                       muscles and tendons)  # fmt: skip
+                       muscles and tendons, pd, root)  # fmt: skip
 
 
 def sample_lengthranges(

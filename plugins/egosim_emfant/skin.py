@@ -149,7 +149,7 @@ class Skin:
             g1, g2 = int(row[0]), int(row[1])
             b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
             fn = float(row[9])
-            if fn <= 1e-9 or (self_touch_only and (b1 == 0 or b2 == 0)):
+            if fn <= 1e-9 or (self_touch_only and (_environment(m, b1) or _environment(m, b2))):
                 continue
             pos, n, dist = row[2:5], row[5:8], float(row[8])
             for body, point, outward in ((b1, pos - n * dist / 2, n), (b2, pos + n * dist / 2, -n)):
@@ -182,11 +182,16 @@ class Skin:
         np.add.at(out, members[near], force * w)
 
 
+def _environment(m: mujoco.MjModel, body: int) -> bool:
+    """The floor and the movable mattress (a mocap body) are surroundings, not skin."""
+    return body == 0 or int(m.body_mocapid[body]) >= 0
+
+
 def build_skin(m: mujoco.MjModel, target: int = 5000, tolerance: float = 0.005) -> Skin:
     """Place about `target` receptors (within `tolerance`) over the body's collision geoms."""
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and m.geom_contype[g] != 0]
+    geoms = [g for g in range(m.ngeom) if not _environment(m, int(m.geom_bodyid[g])) and m.geom_contype[g] != 0]
     names = {
         int(m.geom_bodyid[g]): mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) for g in geoms
     }

@@ -46,7 +46,7 @@ def write_streams(
     elif "touch" in modalities:
         details["touch"] = "skipped: skin_sensors is 0"
     renderer, vision_every = _vision_setup(m, modalities, options, rec, details)
-    muscle_names = [m.actuator(i).name for i in range(m.nu)]
+    muscle_names = [m.actuator(i).name for i in range(sim.n_muscles)]
     active_total = 0
     for i in range(n):
         d.qpos[:] = rec.qpos[i]
@@ -59,7 +59,7 @@ def write_streams(
                                     rec.qvel[i, sim.dof_adr], rec.joint_torque[i, sim.dof_adr])  # fmt: skip
             message = {"names": sim.tendon_names, "length_m": _list(rec.tendon_length[i], 6),
                        "velocity_m_s": _list(rec.tendon_velocity[i], 5)}  # fmt: skip
-            if m.nu:
+            if sim.n_muscles:
                 message["force_n"] = _list(rec.actuator_force[i], 4)
                 message["actuators"] = muscle_names
             sink.write_json("/proprioception/muscles", ts, message)

@@ -1,5 +1,8 @@
 """Forward dynamics at 1 kHz with joint-space PD tracking of the IK trajectory (gravity and floor contact on).
 
+This is the per-step Python loop (option `tracker: python`); the default runs the same law inside MuJoCo, see
+`tracking_engine.py`, which also reuses `Recording`, `contact_table` and `smooth_reference` from here.
+
 Control law, every physics step (computed-torque form of a joint-space PD, so one pair of gains fits joints of
 very different inertia):
 

@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--embodiment", required=True, help="plugin name (see `egosim plugins`)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--modalities", help="comma list of proprioception,touch,vision,vestibular")
-    p.add_argument("--frames", help="A:B frame range")
+    p.add_argument("--frames", help="frame range A:B, Python slice style (0:300, 100:, :50)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="embodiment option (repeatable)")
     p.add_argument("--cutoff-hz", type=float, dest="cutoff_hz", help="zero-phase low-pass cut-off before retargeting")
     p.add_argument("--json", action="store_true", help="no progress bar")

@@ -46,6 +46,8 @@ def parse_frames(spec: str | None) -> tuple[int | None, int | None] | None:
     """'A:B' (Python slice semantics, either side optional) → (A, B)."""
     if not spec:
         return None
+    if ":" not in spec:
+        raise InputError(f"--frames {spec!r} needs the form A:B (e.g. 0:{spec} for the first {spec} frames, {spec}: for the rest)")
     try:
         a, _, b = spec.partition(":")
         return (int(a) if a.strip() else None, int(b) if b.strip() else None)

@@ -65,6 +65,9 @@ def test_frames_and_modalities_are_validated(shrunk, tmp_path):
         run_retarget(session, "shrunk", tmp_path, options={"gian": 2})
     with pytest.raises(InputError):
         parse_frames("a:b")
+    with pytest.raises(InputError, match="A:B"):
+        parse_frames("60")
+    assert parse_frames("100:") == (100, None) and parse_frames(":50") == (None, 50)
 
 
 def test_two_d_sessions_say_what_is_missing(shrunk, tmp_path):

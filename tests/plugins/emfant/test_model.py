@@ -52,6 +52,20 @@ def test_counts_from_the_compiled_model(infant):
     assert set(skin.per_body()) >= {"head", "r_hand", "l_foot", "thorax"}
 
 
+def test_engine_pd_actuators_follow_the_muscles_and_leave_the_skin_alone(infant):
+    im = build_model(BodyCalibration.for_age(6), lengthranges=infant.lengthranges, pd_actuators=True)
+    m = im.model
+    assert m.nu == 162 + 37 + 6 and im.n_muscles == 162
+    assert all(m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_TENDON for i in range(162))  # muscles keep ids 0..161
+    assert [m.actuator(int(i)).name for i in im.pd_actuator] == [f"pd_{n}" for n in im.joint_names]
+    assert all(m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_SITE for i in im.root_actuator)
+    assert m.nmocap == 2 and float(m.body_subtreemass[m.body("pelvis").id]) == pytest.approx(
+        float(infant.model.body_mass.sum())
+    )
+    skin = build_skin(m)  # the mattress (a mocap body) is surroundings, not skin
+    assert "support" not in set(skin.per_body()) and 4900 <= skin.count <= 5100
+
+
 def test_muscle_lengths_stay_physiological_over_each_joint_range(infant):
     m = infant.model
     d = mujoco.MjData(m)

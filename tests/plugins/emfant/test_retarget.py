@@ -218,3 +218,44 @@ def test_retargeting_twice_with_one_body_gives_the_same_result():
     a = body.retarget(_motion(session))
     b = body.retarget(_motion(session))
     np.testing.assert_allclose(a.keypoints, b.keypoints, atol=1e-9)
+
+
+def test_python_loop_and_engine_pd_agree(demo):
+    """The per-step Python computed-torque loop (reference) and the engine PD track the same IK trajectory."""
+    session, _body, r = demo
+    short = Session(session.positions[:20], session.confidence[:20], fps=30.0, subject=Subject(age_months=6))
+    cal = calibrate(short, 6.0)
+    runs = {}
+    for tracker in ("engine", "python"):
+        body = EmfantEmbodiment(cal, {"tracker": tracker, "skin_sensors": 0})
+        runs[tracker] = body.retarget(_motion(short))
+        assert runs[tracker].details["stable"] and runs[tracker].details["tracker"] == tracker
+        assert evaluate(short.positions, runs[tracker].keypoints).mae_position_mm < 5.0
+    gap = np.linalg.norm(runs["engine"].keypoints - runs["python"].keypoints, axis=-1)
+    assert np.nanmean(gap) < 3e-3
+    assert runs["engine"].details["control_rate_hz"] == 200.0
+    with pytest.raises(InputError, match="root_assist"):
+        EmfantEmbodiment(cal, {"tracker": "python", "root_assist": "floor"})
+    with pytest.raises(InputError, match="control_rate_hz"):
+        EmfantEmbodiment(cal, {"control_rate_hz": 5})
+
+
+def test_floor_mode_lets_the_mattress_carry_the_back_with_bounded_help(demo):
+    session = demo[0]
+    short = Session(session.positions[:30], session.confidence[:30], fps=30.0, subject=Subject(age_months=6))
+    limit = 0.5
+    body = EmfantEmbodiment(calibrate(short, 6.0), {"root_assist": "floor", "root_limit_body_weights": limit})
+    r = body.retarget(_motion(short))
+    d = r.details
+    assert d["stable"] and d["root_assist"] == "floor" and d["root_limit_body_weights"] == limit
+    assert d["root_residual_max_body_weights"] <= limit * np.sqrt(3) + 1e-6  # bounded per axis
+    assert 0.0 <= d["root_residual_saturated_fraction"] <= 1.0 and d["mattress_travel_mm"] >= 0.0
+    sink = RecordingSink()
+    body.replay(r, ["touch"], sink)
+    back = {"pelvis", "abdomen", "thorax", "head"}
+    touch = [msg for _t, msg in sink.messages["/touch/skin"]]
+    on_back = [msg for msg in touch if back & set(msg["regions"])]
+    assert len(on_back) >= 0.8 * len(touch)  # the supine back lies on the mattress
+    weight = float(r.state["sim"].model.body_subtreemass[r.state["sim"].model.body("pelvis").id]) * 9.81
+    back_force = np.mean([sum(v for k, v in msg["regions"].items() if k in back) for msg in on_back])
+    assert back_force > 0.3 * weight  # and the mattress, not the hand, carries a good part of the weight
