@@ -130,7 +130,7 @@ def paper_baseline(session: Session, reference: np.ndarray, constraint: str, ste
     }
 
 
-def whole_job(session_path: Path) -> dict:
+def whole_job(session_path: Path, options: dict | None = None) -> dict:
     from egosim.io import read_input
     from egosim.pipeline import run_retarget
 
@@ -138,7 +138,11 @@ def whole_job(session_path: Path) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         started = time.perf_counter()
         report = run_retarget(
-            session, "mimo", Path(tmp), modalities=["proprioception", "vestibular", "touch", "vision"]
+            session,
+            "mimo",
+            Path(tmp),
+            modalities=["proprioception", "vestibular", "touch", "vision"],
+            options=options,
         )
         seconds = time.perf_counter() - started
         size = (Path(tmp) / "streams.mcap").stat().st_size
@@ -166,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ours(noisy, clean.positions, repeats=args.repeats)
     a_input = evaluate(noisy.positions, a["retargeted"].keypoints, reference_confidence=noisy.confidence)
     a_raw = ours(noisy, clean.positions, {"smoothing_hz": 0, "target_smoothing_hz": 0})
+    a_old = ours(noisy, clean.positions, {"smoothing_hz": 2.5, "confidence_weighting": False})
+    a_phys = ours(noisy, clean.positions, {"resolve_contacts": True})
     noise = evaluate(clean.positions, noisy.positions)
     print("(b) noise-free model targets ...", file=sys.stderr)
     b = ours(clean, clean.positions, repeats=args.repeats)
@@ -194,10 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     for seed in (1, 2, 3):
         other_noisy, other_clean = synthetic_sessions(seed=seed)
         seeds[seed] = ours(other_noisy, other_clean.positions)
-    e = None
+    e = e_phys = None
     if not args.no_replay:
         print("(e) whole job with all modalities ...", file=sys.stderr)
         e = whole_job(SAMPLES / "synthetic_infant.npz")
+        e_phys = whole_job(SAMPLES / "synthetic_infant.npz", {"resolve_contacts": True, "self_touch_only": True})
     load_after = load()
 
     say("# Benchmark: `mimo` embodiment (MIMo-like infant, MuJoCo)")
@@ -219,13 +226,30 @@ def main(argv: list[str] | None = None) -> int:
         f"{np.isnan(noisy.positions[..., 0]).mean() * 100:.1f}% keypoint-frames missing "
         "(noise model: service/egosim/samples/README.md).")  # fmt: skip
     say("")
+    from scipy.signal import butter, sosfiltfilt
+
+    truth_lp = evaluate(clean.positions, sosfiltfilt(butter(4, 2.5, fs=30, output="sos"), clean.positions, axis=0))
+    say(f"The truth has no self-interpenetration and contains light self-touch (samples/README.md); limbs that "
+        f"stop on the body make it less smooth than the earlier, self-penetrating sample: a 4th-order 2.5 Hz "
+        f"low-pass of the truth itself is already {truth_lp.mae_velocity_deg_per_step:.3f}°/step off it "
+        "(earlier sample: 0.103°/step), which is why the joint filter's default moved from 2.5 to 3 Hz.")  # fmt: skip
+    say("")
     say("| method | position MAE mm | orientation MAE ° | velocity MAE °/step | frames/s |")
     say("|---|---|---|---|---|")
-    say(row("**ours, defaults** (targets low-passed 6 Hz, joints 2.5 Hz)", a))
+    say(row("**ours, defaults** (confidence-weighted, targets low-passed 6 Hz, joints 3 Hz)", a))
+    say(row("ours, previous defaults (unweighted, joints 2.5 Hz)", a_old))
+    say(row("ours, physically consistent mode (`resolve_contacts`)", a_phys))
     say(row("ours, no smoothing (per-frame IK only)", a_raw))
     say(row("paper: mocap + weld, 1 mj_step/frame", d_weld_a, "fps"))
     say(row("paper: mocap + connect, 1 mj_step/frame", d_conn_a, "fps"))
     say(row("paper-style: mocap + connect, 10 mj_step/frame", d_conn10_a, "fps"))
+    pc = a_phys["retargeted"].details["contacts"]
+    say("")
+    say(f"Physically consistent mode: the default retargeted poses overlap body parts by up to "
+        f"{pc['max_overlap_before_mm']:.1f} mm (noise pushes a limb into the body; the truth itself overlaps by "
+        f"≤ 0.5 mm), in {pc['frames_resolved']} frames; `resolve_contacts` pushes the limbs out to "
+        f"{pc['max_overlap_after_mm']:.2f} mm at the accuracy cost shown (a per-frame projection after the "
+        "smoothing).")  # fmt: skip
     say("")
     say(f"Targets: ≤ 2 mm / ≤ 1° / ≤ 0.1°/step → ours **{a['pos']:.2f} mm / {a['ori']:.2f}° / {a['vel']:.3f}°/step**. "
         f"Against the noisy input itself (what report.json shows): {a_input.mae_position_mm:.2f} mm / "
@@ -271,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         say("")
         say("| method | position MAE mm | orientation MAE ° | velocity MAE °/step | frames/s |")
         say("|---|---|---|---|---|")
-        say(row("ours, defaults (2.5 Hz joint smoothing is tuned for infants)", c))
+        say(row("ours, defaults (3 Hz joint smoothing is tuned for infants)", c))
         say(row("ours, no smoothing", c_raw))
         say("")
         per_kp = evaluate(c_session.positions, c_raw["retargeted"].keypoints).per_keypoint_mae_mm
@@ -306,6 +330,13 @@ def main(argv: list[str] | None = None) -> int:
         say("")
         say(f"Touch: {rep.get('embodiment_details', {}).get('touch', {})}. Vision renders through "
             f"{rep.get('embodiment_details', {}).get('vision', {}).get('gl', '?')} (software Mesa llvmpipe, no GPU).")  # fmt: skip
+        say("")
+        p_rep = e_phys["report"]
+        p_touch = p_rep.get("embodiment_details", {}).get("touch", {})
+        say(f"The same job with `resolve_contacts=true, self_touch_only=true`: wall time {e_phys['seconds']:.1f} s, "
+            f"retarget_seconds {p_rep['retarget_seconds']:.2f} s; touch {p_touch}. The default run's peak sensor "
+            "force comes from limbs that keypoint noise drives into the body and from the floor; with the "
+            "physically consistent mode and floor contacts ignored, only light self-touch remains.")  # fmt: skip
     say("")
     say("## Where the time goes and what was done")
     say("")

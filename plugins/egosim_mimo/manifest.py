@@ -18,8 +18,10 @@ MANIFEST = Manifest(
     requires=("mujoco", "numpy", "scipy"),
     default_options={
         # IK
-        "smoothing_hz": 2.5,  # zero-phase low-pass of the joint trajectory after IK (0 = off)
+        "smoothing_hz": 3.0,  # zero-phase low-pass of the joint trajectory after IK (0 = off)
         "target_smoothing_hz": 6.0,  # zero-phase low-pass of the keypoint targets before IK (0 = off)
+        "confidence_weighting": True,  # weight each keypoint's IK pull by its detector confidence
+        "resolve_contacts": False,  # physically consistent mode: push overlapping body parts apart after IK
         "max_iterations": 30,
         "tolerance_mm": 0.1,  # stop when no keypoint moves more than this in one iteration
         "posture_weight": 1e-7,  # pull towards the relaxed pose (unobservable joints are held firmly anyway)

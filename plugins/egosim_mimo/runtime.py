@@ -15,11 +15,14 @@ from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, 
 from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
 import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
+from egosim_mimo.contacts import ContactResolver  # noqa: E402
 from egosim_mimo.filtering import lowpass_targets  # noqa: E402
 from egosim_mimo.ik import KeypointIK, solve_sequence  # noqa: E402
 from egosim_mimo.manifest import MANIFEST  # noqa: E402
 from egosim_mimo.model import build_model  # noqa: E402
 
+#: `resolve_contacts`: overlap left between body parts (0.3 mm: a light touch through the 10 N/mm skin).
+CONTACT_OVERLAP_M = 3e-4
 FIXATE_CHOICES = ("none", "left_hand", "right_hand", "hands")
 #: A frame is flagged when its IK residual exceeds this (mm) or more than this many joints sit at a limit.
 FLAG_RESIDUAL_MM = 15.0
@@ -49,26 +52,29 @@ def check_options(options: Mapping[str, Any]) -> None:
     number("touch_scale", 0.25, 100)
     if options["fixate"] not in FIXATE_CHOICES:
         raise InputError(f"option fixate={options['fixate']!r} for embodiment 'mimo' must be one of {FIXATE_CHOICES}")
-    for key in ("floor", "self_touch_only"):
+    for key in ("floor", "self_touch_only", "confidence_weighting", "resolve_contacts"):
         if not isinstance(options[key], bool):
             raise InputError(f"option {key}={options[key]!r} for embodiment 'mimo' must be true or false")
     if options["floor_height"] is not None:
         number("floor_height", -1000, 1000)
 
 
+def _lowpass(x: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
+    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or len(x) < 16:
+        return x
+    return sosfiltfilt(butter(4, cutoff_hz, fs=fps, output="sos"), x, axis=0)
+
+
 def smooth_trajectory(
     hinges: np.ndarray, roots: np.ndarray, fps: float, cutoff_hz: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Zero-phase low-pass of joint angles and root pose (quaternions kept on one hemisphere, renormalised)."""
-    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or len(hinges) < 16:
-        return hinges, roots
-    sos = butter(4, cutoff_hz, fs=fps, output="sos")
     roots = roots.copy()
     for t in range(1, len(roots)):
         if roots[t, 3:] @ roots[t - 1, 3:] < 0:
             roots[t, 3:] *= -1
-    hinges = sosfiltfilt(sos, hinges, axis=0)
-    roots = sosfiltfilt(sos, roots, axis=0)
+    hinges = _lowpass(hinges, fps, cutoff_hz)
+    roots = _lowpass(roots, fps, cutoff_hz)
     roots[:, 3:] /= np.linalg.norm(roots[:, 3:], axis=1, keepdims=True)
     return hinges, roots
 
@@ -133,14 +139,32 @@ class MimoEmbodiment(Embodiment):
         targets = lowpass_targets(positions, valid, fps, float(o["target_smoothing_hz"]))
         ik = self._ik()
         started = time.perf_counter()
-        out = solve_sequence(ik, targets, valid, progress=progress)
+        # detector confidence scales each keypoint's pull: an uncertain detection is usually a worse one
+        weights = np.where(valid, confidence, 0.0) if o["confidence_weighting"] else None
+        out = solve_sequence(ik, targets, valid, progress=progress, weights=weights)
         ik_seconds = time.perf_counter() - started
         hinges, roots = smooth_trajectory(out["hinges"], out["roots"], fps, float(o["smoothing_hz"]))
         lower, upper = self.model.jnt_range[ik.hinge_ids].T
         hinges = np.clip(hinges, lower, upper)
         sites = np.empty_like(out["sites"])
+        resolver = ContactResolver(ik, allowed_overlap=CONTACT_OVERLAP_M) if o["resolve_contacts"] else None
+        contact = {"frames_resolved": 0, "max_overlap_before_mm": 0.0, "max_overlap_after_mm": 0.0}
+        carry = np.zeros(len(ik.ind_names))
         for t in range(len(hinges)):
             ik.set_state(roots[t, :3], roots[t, 3:], hinges[t])
+            if resolver is not None:
+                # physically consistent mode: limbs give way where the keypoints drive them into the body
+                # (the previous frame's correction carries over, fading, so a limb stays on its side)
+                before = max((ov.depth for ov in resolver.overlaps()), default=0.0)
+                free = ik.q.copy()
+                ik.q = np.clip(free + 0.9 * carry, ik.lower, ik.upper)
+                resolver.resolve()
+                carry = ik.q - free
+                after = max((ov.depth for ov in resolver.overlaps()), default=0.0)
+                hinges[t] = ik.hinge_angles()
+                contact["frames_resolved"] += int(before > CONTACT_OVERLAP_M)
+                contact["max_overlap_before_mm"] = max(contact["max_overlap_before_mm"], before * 1000)
+                contact["max_overlap_after_mm"] = max(contact["max_overlap_after_mm"], after * 1000)
             sites[t] = ik.sites()
         fit = np.linalg.norm(sites - positions, axis=-1)[valid] * 1000
         hits = ((hinges - lower < 0.035) | (upper - hinges < 0.035)).sum(axis=1)
@@ -166,6 +190,7 @@ class MimoEmbodiment(Embodiment):
                 "target_smoothing_hz": float(o["target_smoothing_hz"]),
             },
             "flagged_frames": int(flagged.sum()),
+            **({"contacts": {k: round(v, 4) for k, v in contact.items()}} if resolver is not None else {}),
         }
         return Retargeted(
             keypoints=sites,

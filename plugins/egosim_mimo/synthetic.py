@@ -4,7 +4,9 @@ There is no public 3D infant keypoint time series, so egosim ships this one (cle
 Motion: every independent joint follows a relaxed supine posture plus band-limited random motion (0.1–2 Hz,
 amplitude a fraction of its range), with alternating leg-kicking bouts (hip and knee flexing together at
 ~1–1.8 Hz) and arm-reaching bouts (shoulder forward, elbow extending), softly kept inside the joint ranges;
-the pelvis sways a little on the floor. The model's BODY_25 sites give clean ground truth.
+the pelvis sways a little on the floor. Limbs are kept out of the floor and out of each other, the head and
+the trunk (`separate_body_parts`): body parts may rest on each other (light self-touch) but not pass through.
+The model's BODY_25 sites give clean ground truth.
 
 Noise model (per keypoint and axis, documented in service/egosim/samples/README.md):
 * jitter: AR(1) with lag-one correlation 0.2, σ = 2.2 mm per axis — frame-to-frame detection noise;
@@ -26,6 +28,7 @@ from egosim.keypoints import BODY_25
 from egosim.session import Session, Subject
 from scipy.signal import butter, sosfiltfilt
 
+from egosim_mimo.contacts import ContactResolver
 from egosim_mimo.geometry import lowest_point
 from egosim_mimo.ik import KeypointIK
 from egosim_mimo.model import build_model
@@ -160,6 +163,70 @@ def keep_limbs_above_floor(ik: KeypointIK, q: np.ndarray, roots: np.ndarray, fps
     return np.clip(q, ik.lower, ik.upper)
 
 
+#: Self-contact: overlap allowed in the final motion (light touch: 0.3 mm presses ≈ 3 N through the replay's
+#: 10 N/mm skin), the gap demanded while the repair alternates with smoothing, and the number of such rounds.
+TOUCH_OVERLAP_M = 3e-4
+#: What the final, unsmoothed trim allows (a little more than the rounds, so it has less to trim: fewer kinks).
+TRIM_OVERLAP_M = 5e-4
+REPAIR_GAP_M = 1e-3
+REPAIR_ROUNDS = 5
+#: Pairs the raw motion drove into each other are brought into light touch when closer than this.
+TOUCH_REACH_M = 1.2e-3
+#: Fraction of a frame's self-contact correction carried into the next frame (fades over ≈ 0.3 s at 30 fps).
+CARRY_DECAY = 0.9
+
+
+def separate_body_parts(ik: KeypointIK, q: np.ndarray, roots: np.ndarray, fps: float) -> np.ndarray:
+    """Make the motion free of self-interpenetration, keeping the touches.
+
+    REPAIR_ROUNDS + 1 rounds of: project every frame onto poses where body parts keep REPAIR_GAP_M apart
+    (least joint change, `ContactResolver`; the last round allows TOUCH_OVERLAP_M instead, or no touch would
+    survive), except the pairs the raw motion drove into each other (a hand into a thigh, the face or the other
+    arm, a forearm into the belly): within TOUCH_REACH_M they are brought into light touch (TOUCH_DEPTH_M of
+    overlap). Each round's corrections are low-passed and accumulated, so the fix leaves no kinks and the
+    motion keeps its spectrum. A last, unsmoothed trim leaves at most TRIM_OVERLAP_M. Floor contacts of the
+    limbs are kept within FLOOR_SLACK_M throughout."""
+    raw = q.copy()
+    probe = ContactResolver(ik, allowed_overlap=0.0)
+    wanted = []  # per frame, the body pairs that the raw motion drives into each other
+    for t in range(q.shape[0]):
+        ik.set_state(roots[t, :3], roots[t, 3:], ik.coupling @ q[t])
+        wanted.append(frozenset((min(o.body1, o.body2), max(o.body1, o.body2)) for o in probe.overlaps()))
+    correction = np.zeros_like(q)
+    sos = butter(2, MOTION_BAND_HZ, fs=fps, output="sos")
+    gap = ContactResolver(ik, allowed_overlap=-REPAIR_GAP_M, floor_overlap=FLOOR_SLACK_M)
+    touch = ContactResolver(ik, allowed_overlap=TOUCH_OVERLAP_M, floor_overlap=FLOOR_SLACK_M)
+    for rnd in range(REPAIR_ROUNDS + 1):
+        # the gap is demanded in all but the last smoothed round, which (like the final projection) allows the
+        # light touch: otherwise no touch would survive the rounds
+        resolver = touch if rnd >= REPAIR_ROUNDS - 1 else gap
+        fixed = np.empty_like(q)
+        carry = np.zeros(q.shape[1])
+        q = np.clip(raw + correction, ik.lower, ik.upper)
+        for t in range(q.shape[0]):
+            # start from the previous frame's correction (fading): a limb that the motion drives through the
+            # body stays on the near side all along instead of being pushed out whichever side is closer
+            ik.set_state(roots[t, :3], roots[t, 3:], ik.coupling @ q[t])
+            ik.q = np.clip(q[t] + CARRY_DECAY * carry, ik.lower, ik.upper)
+            if resolver.resolve(wanted[t], TOUCH_REACH_M)[1] > 0:  # the touch fought another contact
+                resolver.resolve()
+            fixed[t] = ik.q
+            carry = fixed[t] - q[t]
+        # only the corrections are low-passed (and accumulated over the rounds), so the motion keeps its spectrum
+        correction += sosfiltfilt(sos, fixed - q, axis=0)
+    # last, a plain projection of the smoothed result: it only trims what the smoothing pushed past the allowance
+    q = np.clip(raw + correction, ik.lower, ik.upper)
+    trim = ContactResolver(ik, allowed_overlap=TRIM_OVERLAP_M, floor_overlap=FLOOR_SLACK_M, max_iterations=60)
+    carry = np.zeros(q.shape[1])
+    for t in range(q.shape[0]):
+        ik.set_state(roots[t, :3], roots[t, 3:], ik.coupling @ q[t])
+        ik.q = np.clip(q[t] + CARRY_DECAY * carry, ik.lower, ik.upper)
+        trim.resolve()
+        carry = ik.q - q[t]
+        q[t] = ik.q
+    return q
+
+
 def smooth_joints(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, fps: float) -> np.ndarray:
     """Final zero-phase low-pass (MOTION_BAND_HZ): infant limb movements are smooth, with little power above
     2–3 Hz; this also removes what the soft range clipping and the floor fix added at higher frequencies."""
@@ -173,7 +240,7 @@ def clean_motion(
     """(T, 25, 3) ground-truth keypoints, the joint/root trajectories behind them and the calibration."""
     rng = np.random.default_rng(seed)
     cal = BodyCalibration.for_age(age_months)
-    body = build_model(cal)
+    body = build_model(cal, floor_height=0.0)  # the floor only matters to the self-contact repair
     ik = KeypointIK(body.compile(), body)
     q = joint_trajectories(ik, n_frames, fps, rng)
     # pelvis: small roll/tilt and slow drift on the floor
@@ -195,6 +262,7 @@ def clean_motion(
     roots[:, 2] = sosfiltfilt(sos, roots[:, 2]) - 0.002
     roots[:, :2] = drift
     q = smooth_joints(keep_limbs_above_floor(ik, q, roots, fps), ik.lower, ik.upper, fps)
+    q = separate_body_parts(ik, q, roots, fps)
     for t in range(n_frames):
         ik.set_state(roots[t, :3], roots[t, 3:], ik.coupling @ q[t])
         keypoints[t] = ik.sites()
