@@ -19,7 +19,9 @@ MANIFEST = Manifest(
     default_options={
         # IK
         "smoothing_hz": 3.0,  # zero-phase low-pass of the joint trajectory after IK (0 = off)
-        "target_smoothing_hz": 6.0,  # zero-phase low-pass of the keypoint targets before IK (0 = off)
+        # confidence-weighted penalised least-squares smoothing of the keypoint targets before IK: cutoff (gain
+        # 1/2) where the detector is fully confident; less confident stretches are smoothed more (0 = off)
+        "target_smoothing_hz": 5.0,
         "confidence_weighting": True,  # weight each keypoint's IK pull by its detector confidence
         "resolve_contacts": False,  # physically consistent mode: push overlapping body parts apart after IK
         "max_iterations": 30,

@@ -16,7 +16,7 @@ from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
 import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
 from egosim_mimo.contacts import ContactResolver  # noqa: E402
-from egosim_mimo.filtering import lowpass_targets  # noqa: E402
+from egosim_mimo.filtering import CONFIDENCE_POWER, smooth_targets  # noqa: E402
 from egosim_mimo.ik import KeypointIK, solve_sequence  # noqa: E402
 from egosim_mimo.manifest import MANIFEST  # noqa: E402
 from egosim_mimo.model import build_model  # noqa: E402
@@ -136,10 +136,12 @@ class MimoEmbodiment(Embodiment):
             self.neck_lift = lift
             self.body = build_model(self.calibration, neck_above_shoulders=lift)
             self.model = self.body.compile()
-        targets = lowpass_targets(positions, valid, fps, float(o["target_smoothing_hz"]))
+        # detector confidence scales each keypoint's weight in the target smoother and its pull in the IK: an
+        # uncertain detection is usually a worse one
+        power = CONFIDENCE_POWER if o["confidence_weighting"] else 0.0
+        targets = smooth_targets(positions, valid, confidence, fps, float(o["target_smoothing_hz"]), power)
         ik = self._ik()
         started = time.perf_counter()
-        # detector confidence scales each keypoint's pull: an uncertain detection is usually a worse one
         weights = np.where(valid, confidence, 0.0) if o["confidence_weighting"] else None
         out = solve_sequence(ik, targets, valid, progress=progress, weights=weights)
         ik_seconds = time.perf_counter() - started
@@ -159,8 +161,18 @@ class MimoEmbodiment(Embodiment):
                 free = ik.q.copy()
                 ik.q = np.clip(free + 0.9 * carry, ik.lower, ik.upper)
                 resolver.resolve()
-                carry = ik.q - free
                 after = max((ov.depth for ov in resolver.overlaps()), default=0.0)
+                if after > 2 * CONTACT_OVERLAP_M:
+                    # the carried correction can wedge a limb; resolve again from the uncorrected pose
+                    carried = ik.q.copy()
+                    ik.q = free.copy()
+                    resolver.resolve()
+                    retry = max((ov.depth for ov in resolver.overlaps()), default=0.0)
+                    if retry < after:
+                        after = retry
+                    else:
+                        ik.q = carried
+                carry = ik.q - free
                 hinges[t] = ik.hinge_angles()
                 contact["frames_resolved"] += int(before > CONTACT_OVERLAP_M)
                 contact["max_overlap_before_mm"] = max(contact["max_overlap_before_mm"], before * 1000)
