@@ -57,6 +57,38 @@ class Recording:
     max_speed: float = 0.0
     stable: bool = True
 
+    @classmethod
+    def allocate(cls, n_frames: int, out_times: np.ndarray, nq: int, nv: int, nt: int, n_forces: int) -> Recording:
+        """Zeroed buffers for `n_frames` session frames and one output sample per entry of `out_times`."""
+        n = len(out_times)
+        return cls(
+            frame_keypoints=np.zeros((n_frames, 25, 3)),
+            frame_qpos=np.zeros((n_frames, nq)),
+            out_times=out_times,
+            qpos=np.zeros((n, nq)),
+            qvel=np.zeros((n, nv)),
+            tendon_length=np.zeros((n, nt)),
+            tendon_velocity=np.zeros((n, nt)),
+            actuator_force=np.zeros((n, n_forces)),
+            joint_torque=np.zeros((n, nv)),
+            vestibular=np.zeros((n, 6)),
+        )
+
+
+def timeline(frame_times: np.ndarray, frame_qpos: np.ndarray, dt: float, output_rate_hz: float):
+    """Steps and references of one tracking run: (t_frames, n_steps, t_ref, q_ref, frame_step, out_steps).
+
+    A single frame is held for one second so the spline reference is defined."""
+    t_frames = np.asarray(frame_times, dtype=np.float64) - float(frame_times[0])
+    n_steps = int(round(t_frames[-1] / dt))
+    t_ref, q_ref = t_frames, np.asarray(frame_qpos)
+    if len(t_ref) == 1:
+        t_ref, q_ref = np.array([0.0, 1.0]), np.repeat(q_ref, 2, axis=0)
+    frame_step = np.round(t_frames / dt).astype(int)
+    every = max(1, int(round(1.0 / (output_rate_hz * dt))))
+    out_steps = np.arange(0, n_steps + 1, every)
+    return t_frames, n_steps, t_ref, q_ref, frame_step, out_steps
+
 
 class PDTracker:
     def __init__(
@@ -119,28 +151,10 @@ class PDTracker:
     ) -> Recording:
         m, d = self.m, self.d
         dt = m.opt.timestep
-        t_frames = np.asarray(frame_times, dtype=np.float64) - float(frame_times[0])
-        n_steps = int(round(t_frames[-1] / dt))
-        t_ref, q_ref = t_frames, np.asarray(frame_qpos)
-        if len(t_ref) == 1:  # a single frame: hold it
-            t_ref, q_ref = np.array([0.0, 1.0]), np.repeat(q_ref, 2, axis=0)
+        t_frames, n_steps, t_ref, q_ref, frame_step, out_steps = timeline(frame_times, frame_qpos, dt, output_rate_hz)
         spline, cols, quats = self._reference(t_ref, q_ref)
-        frame_step = np.round(t_frames / dt).astype(int)
-        every = max(1, int(round(1.0 / (output_rate_hz * dt))))
-        out_steps = np.arange(0, n_steps + 1, every)
         nq, nv, nu, nt = m.nq, m.nv, m.nu, m.ntendon
-        rec = Recording(
-            frame_keypoints=np.zeros((len(t_frames), 25, 3)),
-            frame_qpos=np.zeros((len(t_frames), nq)),
-            out_times=out_steps * dt,
-            qpos=np.zeros((len(out_steps), nq)),
-            qvel=np.zeros((len(out_steps), nv)),
-            tendon_length=np.zeros((len(out_steps), nt)),
-            tendon_velocity=np.zeros((len(out_steps), nt)),
-            actuator_force=np.zeros((len(out_steps), nu)),
-            joint_torque=np.zeros((len(out_steps), nv)),
-            vestibular=np.zeros((len(out_steps), 6)),
-        )
+        rec = Recording.allocate(len(t_frames), out_steps * dt, nq, nv, nt, nu)
         mujoco.mj_resetData(m, d)
         chunk = 200  # reference computed in blocks of steps
         q_blk = self._qref(np.arange(0, chunk + 2) * dt, spline, cols, quats, t_ref)

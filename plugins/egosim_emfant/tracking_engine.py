@@ -36,7 +36,7 @@ from egosim.plugin import Progress, no_progress
 from scipy.interpolate import CubicSpline
 
 from egosim_emfant.model import InfantModel
-from egosim_emfant.tracking import MAX_SPEED, PDTracker, Recording, contact_table
+from egosim_emfant.tracking import MAX_SPEED, PDTracker, Recording, contact_table, timeline
 
 ENGINE_ROOT_ASSIST = ("floor", "residual", "pd", "none")
 
@@ -126,31 +126,13 @@ class EngineTracker(PDTracker):
         dref = self.dref
         dt = m.opt.timestep
         k_ctl = self.control_steps
-        t_frames = np.asarray(frame_times, dtype=np.float64) - float(frame_times[0])
-        n_steps = int(round(t_frames[-1] / dt))
-        t_ref, q_in = t_frames, np.asarray(frame_qpos)
-        if len(t_ref) == 1:  # a single frame: hold it
-            t_ref, q_in = np.array([0.0, 1.0]), np.repeat(q_in, 2, axis=0)
+        t_frames, n_steps, t_ref, q_in, frame_step, out_steps = timeline(frame_times, frame_qpos, dt, output_rate_hz)
         spline, cols, quats = self._reference(t_ref, q_in)
-        frame_step = np.round(t_frames / dt).astype(int)
         q_frames = self._qref(frame_step * dt, spline, cols, quats, t_ref)
-        every = max(1, int(round(1.0 / (output_rate_hz * dt))))
-        out_steps = np.arange(0, n_steps + 1, every)
         n_upd = n_steps // k_ctl + 1
         t_mid = (np.arange(n_upd) + 0.5) * k_ctl * dt
         nq, nv, nt, nmus = m.nq, m.nv, m.ntendon, im.n_muscles
-        rec = Recording(
-            frame_keypoints=np.zeros((len(t_frames), 25, 3)),
-            frame_qpos=np.zeros((len(t_frames), nq)),
-            out_times=out_steps * dt,
-            qpos=np.zeros((len(out_steps), nq)),
-            qvel=np.zeros((len(out_steps), nv)),
-            tendon_length=np.zeros((len(out_steps), nt)),
-            tendon_velocity=np.zeros((len(out_steps), nt)),
-            actuator_force=np.zeros((len(out_steps), nmus)),
-            joint_torque=np.zeros((len(out_steps), nv)),
-            vestibular=np.zeros((len(out_steps), 6)),
-        )
+        rec = Recording.allocate(len(t_frames), out_steps * dt, nq, nv, nt, nmus)
         support = None
         if self.root_assist == "floor" and support_z is not None:
             z = np.asarray(support_z, dtype=np.float64)
