@@ -173,25 +173,9 @@ def test_pose2sim_trc_lands_in_its_calibration_frame(shared):
 
     s = read_input(shared(f"{BAL}/pose-3d/S00_P00_T01_BalancingTrial_0-100.trc"))
     calib = tomllib.loads(shared(f"{P2S}/S00_Calibration/Calib_qualisys.toml").read_text())
-    b25b = [
-        "Nose",
-        "LEye",
-        "REye",
-        "LEar",
-        "REar",
-        "LShoulder",
-        "RShoulder",
-        "LElbow",
-        "RElbow",
-        "LWrist",
-        "RWrist",
-        "LHip",
-        "RHip",
-        "LKnee",
-        "RKnee",
-        "LAnkle",
-        "RAnkle",
-    ]  # BODY_25B order, first 17
+    from egosim.io.skeletons import BODY_25B
+
+    b25b = BODY_25B.names[:17]  # the 17 COCO-like points, in BODY_25B file order
     cams = [v for k, v in calib.items() if isinstance(v, dict) and "matrix" in v]
     assert len(cams) == 4
     for i, cam in enumerate(cams, start=1):
