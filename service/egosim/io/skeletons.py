@@ -62,51 +62,15 @@ BODY_25_SKELETON = Skeleton("body25", BODY_25, {n: n for n in BODY_25}, "OpenPos
 
 COCO_17 = Skeleton("coco17", _COCO17, _COCO17_MAP, "COCO-17 keypoints (COCO dataset, most 2D detectors)")
 
+_COCO18 = (
+    "Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "RHip",
+    "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar",
+)  # fmt: skip
+
 COCO_18 = Skeleton(
     "coco18",
-    (
-        "Nose",
-        "Neck",
-        "RShoulder",
-        "RElbow",
-        "RWrist",
-        "LShoulder",
-        "LElbow",
-        "LWrist",
-        "RHip",
-        "RKnee",
-        "RAnkle",
-        "LHip",
-        "LKnee",
-        "LAnkle",
-        "REye",
-        "LEye",
-        "REar",
-        "LEar",
-    ),  # fmt: skip
-    {
-        n: n
-        for n in (
-            "Nose",
-            "Neck",
-            "RShoulder",
-            "RElbow",
-            "RWrist",
-            "LShoulder",
-            "LElbow",
-            "LWrist",
-            "RHip",
-            "RKnee",
-            "RAnkle",
-            "LHip",
-            "LKnee",
-            "LAnkle",
-            "REye",
-            "LEye",
-            "REar",
-            "LEar",
-        )
-    },  # fmt: skip
+    _COCO18,
+    {n: n for n in _COCO18},
     "OpenPose COCO-18 (COCO-17 plus Neck, OpenPose order)",
 )
 
