@@ -10,10 +10,12 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from egosim.errors import InputError
-from egosim.settings import Settings
+
+if TYPE_CHECKING:  # pydantic-settings costs ~0.2 s: the offline commands (import, retarget, ...) never need it
+    from egosim.settings import Settings
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -58,6 +60,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 # -- helpers ----------------------------------------------------------------------------------------------
 def _settings(**overrides: Any) -> Settings:
+    from egosim.settings import Settings
+
     return Settings(**overrides)
 
 
