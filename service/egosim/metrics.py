@@ -127,8 +127,9 @@ def evaluate(
     err = position_errors_mm(reference, embodiment)
     used = [n for k, n in enumerate(names) if np.isfinite(err[:, k]).any()]
     per_kp = {n: _nanmean(err[:, names.index(n)]) for n in used}
+    counts = np.isfinite(err).sum(axis=1)
     with np.errstate(invalid="ignore"):
-        per_frame = np.array([_nanmean(row) for row in err])
+        per_frame = np.where(counts > 0, np.nansum(err, axis=1) / np.maximum(counts, 1), np.nan)
     return Accuracy(
         mae_position_mm=_nanmean(err),
         mae_orientation_deg=_nanmean(orientation_errors_deg(reference, embodiment)),

@@ -49,8 +49,9 @@ class PluginInfo:
 
 
 def _allow_list() -> set[str] | None:
-    raw = os.environ.get("EGOSIM_PLUGINS", "").strip()
-    return {p.strip() for p in raw.split(",") if p.strip()} or None if raw else None
+    """The EGOSIM_PLUGINS names, or None (every plugin allowed) when it is unset or empty."""
+    names = {p.strip() for p in os.environ.get("EGOSIM_PLUGINS", "").split(",") if p.strip()}
+    return names or None
 
 
 def _inspect(ep: EntryPoint) -> PluginInfo:
