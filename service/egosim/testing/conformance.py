@@ -114,7 +114,6 @@ class EmbodimentConformance:
         json.dumps(m.to_dict())  # JSON-able, as the API lists it
 
     def test_manifest_import_is_light(self, info):
-        module = info.manifest.__class__.__module__  # egosim.plugin
         from importlib.metadata import entry_points
 
         ep = next(e for e in entry_points(group="egosim.embodiments") if e.name == self.plugin_name)
@@ -124,7 +123,7 @@ class EmbodimentConformance:
         )
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
-        assert out.stdout.strip() == "", f"manifest module {ep.module} imports {out.stdout.strip()} ({module})"
+        assert out.stdout.strip() == "", f"manifest module {ep.module} imports {out.stdout.strip()}"
 
     def test_runtime_is_an_embodiment(self, info):
         from egosim.plugin import Embodiment
