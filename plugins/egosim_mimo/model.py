@@ -296,35 +296,41 @@ def capsule_y(x: _Xml, name: str, radius: float, half: float, pos: tuple[float, 
     )
 
 
+def _by_body(specs) -> dict[str, tuple]:
+    """Joint specs grouped by the body that carries them, in table order."""
+    grouped: dict[str, list] = {}
+    for spec in specs:
+        grouped.setdefault(spec.body, []).append(spec)
+    return {body: tuple(items) for body, items in grouped.items()}
+
+
 def arm(x: _Xml, cal: BodyCalibration, side: str, pos: tuple[float, float, float]) -> None:
     """Upper arm (frame turned 180° about x, so +z runs down the arm), forearm, hand and mitten fingers."""
     p = "right_" if side == "R" else "left_"
     ua, fa, lh, wh = cal.upper_arm, cal.forearm, cal.hand_length, cal.hand_width
     ru, rf = cal.upper_arm_radius, cal.forearm_radius
-    spec = {s.body: [] for s in J.ARM}
-    for s in J.ARM:
-        spec[s.body].append(s)
+    spec = _by_body(J.ARM)
     x.open(f'<body name="{p}upper_arm" pos="{f(*pos)}" quat="0 1 0 0">')
     x.add(f'<site name="kp:{side}Shoulder"/>')
-    hinges(x, tuple(spec["upper_arm"]), side)
+    hinges(x, spec["upper_arm"], side)
     x.add(
         f'<geom name="{p}uarm" type="capsule" size="{ru:.10g}" fromto="0 0 {0.3 * ru:.10g} 0 0 {ua - 0.3 * ru:.10g}" density="{DENSITY["core"]}"/>'
     )
     x.open(f'<body name="{p}lower_arm" pos="0 0 {ua:.10g}">')
     x.add(f'<site name="kp:{side}Elbow"/>')
-    hinges(x, tuple(spec["lower_arm"]), side)
+    hinges(x, spec["lower_arm"], side)
     x.add(
         f'<geom name="{p}larm" type="capsule" size="{rf:.10g}" fromto="0 0 {0.3 * rf:.10g} 0 0 {fa - 0.5 * rf:.10g}" density="{DENSITY["core"]}"/>'
     )
     x.open(f'<body name="{p}hand" pos="0 0 {fa:.10g}">')
     x.add(f'<site name="kp:{side}Wrist"/>')
-    hinges(x, tuple(spec["hand"]), side)
+    hinges(x, spec["hand"], side)
     thick = 0.217 * wh
     x.add(
         f'<geom name="{p}palm" type="box" size="{f(0.5 * wh, thick, 0.225 * lh)}" pos="0 0 {0.225 * lh:.10g}" density="{DENSITY["hand"]}"/>'
     )
     x.open(f'<body name="{p}fingers" pos="0 0 {0.45 * lh:.10g}">')
-    hinges(x, tuple(spec["fingers"]), side)
+    hinges(x, spec["fingers"], side)
     x.add(
         f'<geom name="{p}mitten" type="box" size="{f(0.45 * wh, thick, 0.2 * lh)}" pos="0 0 {0.2 * lh:.10g}" density="{DENSITY["hand"]}"/>'
     )
@@ -353,18 +359,16 @@ def leg(
     medial = 1.0 if side == "R" else -1.0  # +y is medial for the right foot
     th, sh, fl, fw = cal.thigh, cal.shank, cal.foot_length, cal.foot_width
     rt, rs = cal.thigh_radius, cal.shank_radius
-    spec = {s.body: [] for s in J.LEG}
-    for s in J.LEG:
-        spec[s.body].append(s)
+    spec = _by_body(J.LEG)
     x.open(f'<body name="{p}upper_leg" pos="{f(*pos)}">')
     x.add(f'<site name="kp:{side}Hip"/>')
-    hinges(x, tuple(spec["upper_leg"]), side)
+    hinges(x, spec["upper_leg"], side)
     x.add(
         f'<geom name="{p}thigh" type="capsule" size="{rt:.10g}" fromto="0 0 {-0.3 * rt:.10g} 0 0 {-(th - 0.5 * rt):.10g}" density="{DENSITY["core"]}"/>'
     )
     x.open(f'<body name="{p}lower_leg" pos="0 0 {-th:.10g}">')
     x.add(f'<site name="kp:{side}Knee"/>')
-    hinges(x, tuple(spec["lower_leg"]), side)
+    hinges(x, spec["lower_leg"], side)
     x.add(
         f'<geom name="{p}shank" type="capsule" size="{rs:.10g}" fromto="0 0 {-0.2 * rs:.10g} 0 0 {-0.6 * sh:.10g}" density="{DENSITY["core"]}"/>'
     )
@@ -375,7 +379,7 @@ def leg(
     )
     x.open(f'<body name="{p}foot" pos="0 0 {-sh:.10g}">')
     x.add(f'<site name="kp:{side}Ankle"/>')
-    hinges(x, tuple(spec["foot"]), side)
+    hinges(x, spec["foot"], side)
     ball_x = toes_origin[0]
     x.add(
         f'<geom name="{p}sole" type="box" size="{f((ball_x + heel_x) / 2, fw / 2, sole_t / 2)}" '
@@ -383,7 +387,7 @@ def leg(
     )
     x.add(f'<site name="kp:{side}Heel" pos="{f(-heel_x, 0, -heel_z)}"/>')
     x.open(f'<body name="{p}toes" pos="{f(*toes_origin)}">')
-    hinges(x, tuple(spec["toes"]), side)
+    hinges(x, spec["toes"], side)
     toe_len = -heel_x + fl - ball_x + 0.1 * fl
     x.add(
         f'<geom name="{p}toes" type="box" size="{f(toe_len / 2, fw / 2, 0.4 * sole_t)}" pos="{f(toe_len / 2, 0, -0.1 * sole_t)}" '
