@@ -110,18 +110,38 @@ def proportions(session: Session, kin, scale: float) -> dict[str, float]:
     return out
 
 
-def run_position_floor(session: Session, body) -> dict:
-    """Estimate of the best achievable scaled MAE: only the trunk-normalised position term (no direction,
-    smoothness or posture terms), 100 solver evaluations per frame, joints within the URDF limits (no margin)."""
-    from egosim_pycub.refine import Weights
-    from egosim_pycub.retarget import retarget_frames
+def run_position_floor(session: Session, retargeted, body, limits: bool, restarts: int = 0, every: int = 1) -> dict:
+    """The best scaled MAE the robot's proportions allow (egosim_pycub.floor): the metric itself minimised per
+    frame over root rotation, free root position and joints, inside the URDF limits or with them removed.
 
-    valid = np.isfinite(session.positions).all(-1) & (session.confidence > 0)
-    weights = Weights(bone=0.0, root=0.0, smooth=0.0, prior=1e-4, position=1.0)
+    Frames are fitted independently, so `every` > 1 estimates it on every n-th frame (ours is then scored on the
+    same frames, as `ours_same_frames_mm`); the velocity MAE of such a subsample means nothing."""
+    from egosim_pycub.floor import proportion_floor
+
+    frames = np.arange(0, session.n_frames, every)
+    sub = Session(
+        positions=session.positions[frames], confidence=session.confidence[frames], fps=session.fps / every,
+        names=session.names,
+    )  # fmt: skip
+    valid = np.isfinite(sub.positions).all(-1) & (sub.confidence > 0)
+    rots = Rotation.from_quat(retargeted.root_poses[frames][:, [4, 5, 6, 3]]).as_matrix()
     t0 = time.perf_counter()
-    traj = retarget_frames(body.kin, session.positions, valid, 0.0, weights, max_nfev=100)
-    result = accuracy(session, traj.keypoints, traj.joints, body.kin)
-    result["frames_per_second"] = round(session.n_frames / (time.perf_counter() - t0), 1)
+    floor = proportion_floor(
+        body.kin, sub.positions, valid, retargeted.joint_positions[frames], rots, limits=limits, restarts=restarts
+    )
+    seconds = time.perf_counter() - t0
+    result = accuracy(sub, floor.keypoints, floor.joints, body.kin)
+    if not limits:
+        result.pop("joint_values_outside_limits")
+    result["frames"] = len(frames)
+    result["joint_refinement_iterations"] = floor.iterations
+    result["ours_same_frames_mm"] = accuracy(
+        sub, retargeted.keypoints[frames], retargeted.joint_positions[frames], body.kin
+    )["mae_position_mm"]
+    result["frames_per_second"] = round(len(frames) / seconds, 1)
+    if floor.restart_gain_mm is not None:
+        result["restarts"] = restarts
+        result["restart_gain_mm_per_keypoint"] = round(floor.restart_gain_mm, 3)
     return result
 
 
@@ -271,6 +291,8 @@ def main() -> None:
     parser.add_argument("--replay-frames", type=int, default=150)
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--datasets", default=None, help="comma-separated dataset names (default: all)")
+    parser.add_argument("--restarts", type=int, default=0, help="random restarts of the floor on every 10th frame")
+    parser.add_argument("--floor-every", type=int, default=1, help="fit the floor on every n-th frame only")
     parser.add_argument("--replay-only", action="store_true", help="only the replay speed (retargets those frames)")
     args = parser.parse_args()
     results: dict = {"load_average": os.getloadavg(), "cpu_count": os.cpu_count()}
@@ -293,13 +315,16 @@ def main() -> None:
         results[name] = {
             "ours": ours,
             "ours_directions_only": directions_only,
-            "position_floor": run_position_floor(session, body),
+            "floor_within_limits": run_position_floor(
+                session, retargeted, body, True, restarts=args.restarts, every=args.floor_every
+            ),
+            "floor_without_limits": run_position_floor(session, retargeted, body, False, every=args.floor_every),
             "pybullet_ik_null_space": run_pybullet_ik(session, body, null_space=True),
             "pybullet_ik_plain": run_pybullet_ik(session, body, null_space=False),
         }
         results[name]["proportions"] = proportions(session, body.kin, ours["position_scale"])
         print(name, "proportions", json.dumps(results[name]["proportions"]))
-        print(name, json.dumps({k: {m: v[m] for m in ("mae_position_mm", "mae_orientation_deg", "frames_per_second", "joint_values_outside_limits")}
+        print(name, json.dumps({k: {m: v.get(m) for m in ("mae_position_mm", "mae_orientation_deg", "frames_per_second", "joint_values_outside_limits")}
                                 for k, v in results[name].items() if k != "proportions"}))  # fmt: skip
         if replay_source is None or name == "synthetic_infant":
             if replay_source is not None:
