@@ -110,7 +110,9 @@ def proportions(session: Session, kin, scale: float) -> dict[str, float]:
     return out
 
 
-def run_position_floor(session: Session, retargeted, body, limits: bool, restarts: int = 0, every: int = 1) -> dict:
+def run_position_floor(
+    session: Session, retargeted, body, limits: bool, restarts: int = 0, every: int = 1, iterations: int = 3000
+) -> dict:
     """The best scaled MAE the robot's proportions allow (egosim_pycub.floor): the metric itself minimised per
     frame over root rotation, free root position and joints, inside the URDF limits or with them removed.
 
@@ -127,7 +129,14 @@ def run_position_floor(session: Session, retargeted, body, limits: bool, restart
     rots = Rotation.from_quat(retargeted.root_poses[frames][:, [4, 5, 6, 3]]).as_matrix()
     t0 = time.perf_counter()
     floor = proportion_floor(
-        body.kin, sub.positions, valid, retargeted.joint_positions[frames], rots, limits=limits, restarts=restarts
+        body.kin,
+        sub.positions,
+        valid,
+        retargeted.joint_positions[frames],
+        rots,
+        limits=limits,
+        restarts=restarts,
+        max_iterations=iterations,
     )
     seconds = time.perf_counter() - t0
     result = accuracy(sub, floor.keypoints, floor.joints, body.kin)
@@ -292,6 +301,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--datasets", default=None, help="comma-separated dataset names (default: all)")
     parser.add_argument("--restarts", type=int, default=0, help="random restarts of the floor on every 10th frame")
+    parser.add_argument("--floor-iterations", type=int, default=3000, help="joint refinement iterations of the floor")
     parser.add_argument("--floor-every", type=int, default=1, help="fit the floor on every n-th frame only")
     parser.add_argument("--replay-only", action="store_true", help="only the replay speed (retargets those frames)")
     args = parser.parse_args()
@@ -315,10 +325,12 @@ def main() -> None:
         results[name] = {
             "ours": ours,
             "ours_directions_only": directions_only,
-            "floor_within_limits": run_position_floor(
-                session, retargeted, body, True, restarts=args.restarts, every=args.floor_every
-            ),
-            "floor_without_limits": run_position_floor(session, retargeted, body, False, every=args.floor_every),
+            **{
+                f"floor_{label}": run_position_floor(
+                    session, retargeted, body, limits, args.restarts, args.floor_every, args.floor_iterations
+                )
+                for label, limits in (("within_limits", True), ("without_limits", False))
+            },
             "pybullet_ik_null_space": run_pybullet_ik(session, body, null_space=True),
             "pybullet_ik_plain": run_pybullet_ik(session, body, null_space=False),
         }

@@ -151,7 +151,12 @@ def proportion_floor(
 
     x0 = np.concatenate([np.concatenate([np.zeros(3), centres[t], joints[t][fit.free]]) for t in range(n)])
     res = minimize(
-        session, x0, jac=True, method="L-BFGS-B", bounds=fit.bounds() * n, options={"maxiter": max_iterations}
+        session,
+        x0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=fit.bounds() * n,
+        options={"maxiter": max_iterations, "maxfun": 2 * max_iterations},
     )
     keypoints = np.empty_like(positions)
     for t, xt in enumerate(res.x.reshape(n, size)):
