@@ -1,15 +1,15 @@
 """The best scaled keypoint MAE the iCub's proportions allow on a session: a diagnostic, not a retargeter.
 
 CONTRACT §4 scores a non-resizable robot after scaling its keypoints about MidHip by one session-wide factor s
-(the hip-to-neck ratio). With s fixed, what remains is set by the robot's segment proportions. This module
-minimises that metric directly, frame by frame: the sum over keypoints of ‖s·R·(FK_i(q) − FK_MidHip(q)) + c − p_i‖
-(the metric's own per-keypoint Euclidean error, smoothed by ε so the gradient exists at zero) over the root
-rotation R, a free root position c (the scaled robot's MidHip need not sit on the input's) and the joints, inside
-the URDF limits or with the limits removed. There are no direction, smoothness or posture terms. How s is tied
-to the robot's own trunk length is explained at `proportion_floor`.
+(the hip-to-neck ratio). What remains is set by the robot's segment proportions. This module minimises that
+metric directly: the sum over frames and keypoints of ‖s·R_t·(FK_i(q_t) − FK_MidHip(q_t)) + c_t − p_ti‖ (the
+metric's own per-keypoint Euclidean error, smoothed by ε so the gradient exists at zero) over every frame's root
+rotation R_t, a free root position c_t (the scaled robot's MidHip need not sit on the input's) and the joints
+q_t, inside the URDF limits or with the limits removed. There are no direction, smoothness or posture terms. How
+s is tied to the robot's own trunk length is explained at `proportion_floor`.
 
 The optimum is local (L-BFGS-B from the retargeter's solution); `restarts` adds random starts on a sample of
-frames to check that other basins are not better. Slow (~15 frames/s): for benchmarks and reports on demand.
+frames to check for better basins. Slow (~1 frame/s): for benchmarks and reports on demand.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ class Floor:
     scale: float  # the metric's hip-to-neck ratio of `keypoints`
     trunk: float  # the robot's mean MidHip–Neck distance, metres
     iterations: int = 0  # of the joint refinement
-    restart_gain_mm: float | None = None  # mean per-frame improvement found by random restarts (sampled frames)
+    restart_gain_mm: float | None = None  # mean improvement per keypoint that random restarts found (sampled frames)
 
 
 class FloorFit:
