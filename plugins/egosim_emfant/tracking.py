@@ -56,6 +56,31 @@ class Recording:
     root_residual_body_weights: float = float("nan")
     max_speed: float = 0.0
     stable: bool = True
+    # running sums of the tracking error over the sampled session frames (see `sample_frame`)
+    _sq_err: float = field(default=0.0, repr=False)
+    _max_err: float = field(default=0.0, repr=False)
+    _root_err: float = field(default=0.0, repr=False)
+    _n_err: int = field(default=0, repr=False)
+
+    def sample_frame(self, fi: int, keypoints: np.ndarray, qpos: np.ndarray, error: np.ndarray, hinge_dofs) -> None:
+        """Log session frame `fi`: its keypoints, qpos and tracking error (nv,: hinges by `hinge_dofs`, root first)."""
+        self.frame_keypoints[fi] = keypoints
+        self.frame_qpos[fi] = qpos
+        err = error[hinge_dofs]
+        self._sq_err += float(np.mean(err**2))
+        self._max_err = max(self._max_err, float(np.max(np.abs(err))))
+        self._root_err += float(np.linalg.norm(error[:3]))
+        self._n_err += 1
+
+    def finish(self, frames_done: int) -> None:
+        """Tracking statistics; after a blow-up the frames not reached repeat the last state."""
+        if frames_done < len(self.frame_keypoints):
+            self.frame_keypoints[frames_done:] = self.frame_keypoints[max(frames_done - 1, 0)]
+            self.frame_qpos[frames_done:] = self.frame_qpos[max(frames_done - 1, 0)]
+        n = max(self._n_err, 1)
+        self.tracking_rms_deg = float(np.degrees(np.sqrt(self._sq_err / n)))
+        self.tracking_max_deg = float(np.degrees(self._max_err))
+        self.root_error_mm = 1000.0 * self._root_err / n
 
     @classmethod
     def allocate(cls, n_frames: int, out_times: np.ndarray, nq: int, nv: int, nt: int, n_forces: int) -> Recording:
@@ -168,11 +193,7 @@ class PDTracker:
         tau = np.zeros(nv)
         a_fb = np.zeros(nv)
         root_fb = np.zeros(nv)
-        sq_err = 0.0
-        max_err = 0.0
-        root_err = 0.0
         residual = 0.0
-        n_err = 0
         fi = oi = 0
         hinge_dofs = self.im.dof_adr
         # MjData arrays are fixed buffers: bind the views and functions once (this loop runs 1,000 times a second)
@@ -220,13 +241,7 @@ class PDTracker:
             if fi < len(frame_step) and k == frame_step[fi]:
                 while fi < len(frame_step) and frame_step[fi] == k:
                     mujoco.mj_kinematics(m, d)
-                    rec.frame_keypoints[fi] = d.site_xpos[self.im.keypoint_site]
-                    rec.frame_qpos[fi] = d.qpos
-                    err = e[hinge_dofs]
-                    sq_err += float(np.mean(err**2))
-                    max_err = max(max_err, float(np.max(np.abs(err))))
-                    root_err += float(np.linalg.norm(e[:3]))
-                    n_err += 1
+                    rec.sample_frame(fi, d.site_xpos[self.im.keypoint_site], d.qpos, e, hinge_dofs)
                     fi += 1
                 if fi % 30 == 0:
                     progress(k / max(n_steps, 1), "1 kHz forward dynamics")
@@ -241,12 +256,7 @@ class PDTracker:
                 rec.max_speed = max(rec.max_speed, speed)
         rec.steps = k + 1
         rec.sim_seconds = rec.steps * dt
-        if fi < len(frame_step):  # blow-up: keep what we have, repeat the last state
-            rec.frame_keypoints[fi:] = rec.frame_keypoints[max(fi - 1, 0)]
-            rec.frame_qpos[fi:] = rec.frame_qpos[max(fi - 1, 0)]
-        rec.tracking_rms_deg = float(np.degrees(np.sqrt(sq_err / max(n_err, 1))))
-        rec.tracking_max_deg = float(np.degrees(max_err))
-        rec.root_error_mm = 1000.0 * root_err / max(n_err, 1)
+        rec.finish(fi)
         rec.root_residual_body_weights = residual / max(rec.steps, 1) / self.weight
         return rec
 

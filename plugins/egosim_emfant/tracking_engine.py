@@ -161,8 +161,7 @@ class EngineTracker(PDTracker):
         mujoco.mj_forward(m, d)  # the mass matrix of the start pose (gains of the first update)
         applied, qvel = d.qfrc_applied, d.qvel
         stats = {"force": 0.0, "torque": 0.0, "max_force": 0.0, "saturated": 0, "updates": 0}
-        sq_err = max_err = root_err = 0.0
-        n_err = fi = oi = 0
+        fi = oi = 0
         block = 400  # control samples computed per block (bounded memory for long sessions)
         blk_start, Q, V, A, CTRL = -block, None, None, None, None
         k = 0
@@ -201,13 +200,7 @@ class EngineTracker(PDTracker):
                 mujoco.mj_kinematics(m, d)
                 mujoco.mj_differentiatePos(m, e, 1.0, d.qpos, q_frames[fi])
                 while fi < len(frame_step) and frame_step[fi] == k:
-                    rec.frame_keypoints[fi] = d.site_xpos[im.keypoint_site]
-                    rec.frame_qpos[fi] = d.qpos
-                    err = e[hinge_dofs]
-                    sq_err += float(np.mean(err**2))
-                    max_err = max(max_err, float(np.max(np.abs(err))))
-                    root_err += float(np.linalg.norm(e[:3]))
-                    n_err += 1
+                    rec.sample_frame(fi, d.site_xpos[im.keypoint_site], d.qpos, e, hinge_dofs)
                     fi += 1
                 if fi % 30 == 0:
                     progress(k / max(n_steps, 1), "1 kHz forward dynamics")
@@ -239,12 +232,7 @@ class EngineTracker(PDTracker):
         self.physics_seconds = physics
         rec.steps = min(k, n_steps + 1)
         rec.sim_seconds = rec.steps * dt
-        if fi < len(frame_step):  # blow-up: keep what we have, repeat the last state
-            rec.frame_keypoints[fi:] = rec.frame_keypoints[max(fi - 1, 0)]
-            rec.frame_qpos[fi:] = rec.frame_qpos[max(fi - 1, 0)]
-        rec.tracking_rms_deg = float(np.degrees(np.sqrt(sq_err / max(n_err, 1))))
-        rec.tracking_max_deg = float(np.degrees(max_err))
-        rec.root_error_mm = 1000.0 * root_err / max(n_err, 1)
+        rec.finish(fi)
         n_u = max(stats["updates"], 1)
         rec.root_residual_body_weights = stats["force"] / n_u / weight
         self.root_stats = {
