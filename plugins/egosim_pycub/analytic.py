@@ -118,14 +118,18 @@ class AnalyticSolver:
                 out = out @ rotation(ax[j], q[self.kin.index(j)])
             return out
 
+        def pair(joints: tuple[str, str], a: str, b: str, frame: np.ndarray, before: tuple[str, ...] = ()) -> bool:
+            """Rotate segment a→b onto its target with two joints (subproblem 2), in `frame` after the joints
+            `before` it; False when the target is missing."""
+            v = target(a, b, frame)
+            if v is None:
+                return False
+            w = rot_of(before).T @ v
+            self._pick(joints, subproblem2(ax[joints[0]], ax[joints[1]], zero_dir(a, b), w), q)
+            return True
+
         # torso: trunk direction (pitch, roll), then the shoulder line (yaw)
-        v = target("MidHip", "Neck", root)
-        if v is not None:
-            self._pick(
-                ("torso_pitch", "torso_roll"),
-                subproblem2(ax["torso_pitch"], ax["torso_roll"], zero_dir("MidHip", "Neck"), v),
-                q,
-            )
+        pair(("torso_pitch", "torso_roll"), "MidHip", "Neck", root)
         v = target("LShoulder", "RShoulder", root)
         if v is not None:
             w = rot_of(("torso_pitch", "torso_roll")).T @ v
@@ -138,30 +142,14 @@ class AnalyticSolver:
 
         for s, S in (("l", "L"), ("r", "R")):
             # arm: upper arm (shoulder pitch, roll), then forearm (shoulder yaw, elbow)
-            v = target(f"{S}Shoulder", f"{S}Elbow", chest)
-            if v is not None:
-                j1, j2 = f"{s}_shoulder_pitch", f"{s}_shoulder_roll"
-                self._pick((j1, j2), subproblem2(ax[j1], ax[j2], zero_dir(f"{S}Shoulder", f"{S}Elbow"), v), q)
-                v2 = target(f"{S}Elbow", f"{S}Wrist", chest)
-                if v2 is not None:
-                    w = rot_of((j1, j2)).T @ v2
-                    j3, j4 = f"{s}_shoulder_yaw", f"{s}_elbow"
-                    self._pick((j3, j4), subproblem2(ax[j3], ax[j4], zero_dir(f"{S}Elbow", f"{S}Wrist"), w), q)
+            upper = (f"{s}_shoulder_pitch", f"{s}_shoulder_roll")
+            if pair(upper, f"{S}Shoulder", f"{S}Elbow", chest):
+                pair((f"{s}_shoulder_yaw", f"{s}_elbow"), f"{S}Elbow", f"{S}Wrist", chest, upper)
             # leg: thigh (hip pitch, roll), shank (hip yaw, knee), foot (ankle pitch, roll)
-            v = target(f"{S}Hip", f"{S}Knee", root)
-            if v is not None:
-                j1, j2 = f"{s}_hip_pitch", f"{s}_hip_roll"
-                self._pick((j1, j2), subproblem2(ax[j1], ax[j2], zero_dir(f"{S}Hip", f"{S}Knee"), v), q)
-                v2 = target(f"{S}Knee", f"{S}Ankle", root)
-                if v2 is not None:
-                    w = rot_of((j1, j2)).T @ v2
-                    j3, j4 = f"{s}_hip_yaw", f"{s}_knee"
-                    self._pick((j3, j4), subproblem2(ax[j3], ax[j4], zero_dir(f"{S}Knee", f"{S}Ankle"), w), q)
-                    v3 = target(f"{S}Heel", f"{S}BigToe", root)
-                    if v3 is not None:
-                        w = rot_of((j1, j2, j3, j4)).T @ v3
-                        j5, j6 = f"{s}_ankle_pitch", f"{s}_ankle_roll"
-                        self._pick((j5, j6), subproblem2(ax[j5], ax[j6], zero_dir(f"{S}Heel", f"{S}BigToe"), w), q)
+            thigh = (f"{s}_hip_pitch", f"{s}_hip_roll")
+            shank = (f"{s}_hip_yaw", f"{s}_knee")
+            if pair(thigh, f"{S}Hip", f"{S}Knee", root) and pair(shank, f"{S}Knee", f"{S}Ankle", root, thigh):
+                pair((f"{s}_ankle_pitch", f"{s}_ankle_roll"), f"{S}Heel", f"{S}BigToe", root, thigh + shank)
 
         # neck: head "up" (pitch, roll) from the ear (or eye) line and the nose, then the lateral line (yaw)
         for a, b in (("LEar", "REar"), ("LEye", "REye")):
