@@ -52,10 +52,12 @@ _COCO17 = (
     "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip",
     "left_knee", "right_knee", "left_ankle", "right_ankle",
 )  # fmt: skip
-_COCO17_MAP = {"Nose": "nose"} | _sided({
-    "{S}Eye": "{s}_eye", "{S}Ear": "{s}_ear", "{S}Shoulder": "{s}_shoulder", "{S}Elbow": "{s}_elbow",
-    "{S}Wrist": "{s}_wrist", "{S}Hip": "{s}_hip", "{S}Knee": "{s}_knee", "{S}Ankle": "{s}_ankle",
+#: the twelve limb joints, named "<side>_<joint>" by most 2D/3D pose datasets
+_LIMBS = _sided({
+    "{S}Shoulder": "{s}_shoulder", "{S}Elbow": "{s}_elbow", "{S}Wrist": "{s}_wrist",
+    "{S}Hip": "{s}_hip", "{S}Knee": "{s}_knee", "{S}Ankle": "{s}_ankle",
 })  # fmt: skip
+_COCO17_MAP = {"Nose": "nose"} | _sided({"{S}Eye": "{s}_eye", "{S}Ear": "{s}_ear"}) | _LIMBS
 _FEET = _sided({"{S}BigToe": "{s}_big_toe", "{S}SmallToe": "{s}_small_toe", "{S}Heel": "{s}_heel"})
 
 BODY_25_SKELETON = Skeleton("body25", BODY_25, {n: n for n in BODY_25}, "OpenPose BODY_25 (canonical)")
@@ -155,17 +157,7 @@ H36M_17 = Skeleton(
         "right_elbow",
         "right_wrist",
     ),  # fmt: skip
-    {"MidHip": "pelvis", "Neck": "thorax", "Nose": "neck_nose"}
-    | _sided(
-        {
-            "{S}Hip": "{s}_hip",
-            "{S}Knee": "{s}_knee",
-            "{S}Ankle": "{s}_ankle",
-            "{S}Shoulder": "{s}_shoulder",
-            "{S}Elbow": "{s}_elbow",
-            "{S}Wrist": "{s}_wrist",
-        }
-    ),  # fmt: skip
+    {"MidHip": "pelvis", "Neck": "thorax", "Nose": "neck_nose"} | _LIMBS,
     "Human3.6M 17 joints (VideoPose3D order)",
 )
 
@@ -187,16 +179,7 @@ LSP_14 = Skeleton(
         "neck",
         "head_top",
     ),
-    _sided(
-        {
-            "{S}Hip": "{s}_hip",
-            "{S}Knee": "{s}_knee",
-            "{S}Ankle": "{s}_ankle",
-            "{S}Shoulder": "{s}_shoulder",
-            "{S}Elbow": "{s}_elbow",
-            "{S}Wrist": "{s}_wrist",
-        }
-    ),  # fmt: skip
+    dict(_LIMBS),
     "Leeds Sports Pose 14 (neck/head top are upper-neck points: not mapped)",
 )
 
@@ -228,18 +211,7 @@ SMIL_24 = Skeleton(
         "left_hand",
         "right_hand",
     ),  # fmt: skip
-    {"Neck": "neck"}
-    | _sided(
-        {
-            "{S}Hip": "{s}_hip",
-            "{S}Knee": "{s}_knee",
-            "{S}Ankle": "{s}_ankle",
-            "{S}Shoulder": "{s}_shoulder",
-            "{S}Elbow": "{s}_elbow",
-            "{S}Wrist": "{s}_wrist",
-            "{S}BigToe": "{s}_foot",
-        }
-    ),  # fmt: skip
+    {"Neck": "neck"} | _LIMBS | _sided({"{S}BigToe": "{s}_foot"}),
     "MINI-RGBD / SMIL (SMPL) 24 joints; MidHip derived from the hips (the SMPL pelvis joint sits higher)",
 )
 
