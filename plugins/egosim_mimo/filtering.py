@@ -80,14 +80,7 @@ def smooth_targets(
     if lam > MAX_PENALTY:
         return lowpass_targets(positions, valid, fps, cutoff_hz)
     weights = np.clip(np.where(valid, np.clip(confidence, 0.0, 1.0), 0.0) ** confidence_power, WEIGHT_FLOOR, None)
-    frames = np.arange(n)
-    for k in range(positions.shape[1]):
-        ok = valid[:, k]
-        if ok.sum() < 2:
-            continue
-        filled = np.stack([np.interp(frames, frames[ok], positions[ok, k, a]) for a in range(3)], axis=1)
-        out[:, k] = np.where(ok[:, None], penalised_smooth(filled, weights[:, k], lam, order), np.nan)
-    return out
+    return _per_keypoint(positions, valid, lambda filled, k: penalised_smooth(filled, weights[:, k], lam, order))
 
 
 def lowpass_targets(
@@ -103,11 +96,18 @@ def lowpass_targets(
     if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or n < 16:
         return out
     sos = butter(order, cutoff_hz, fs=fps, output="sos")
-    frames = np.arange(n)
+    return _per_keypoint(positions, valid, lambda filled, _k: sosfiltfilt(sos, filled, axis=0))
+
+
+def _per_keypoint(positions: np.ndarray, valid: np.ndarray, smooth) -> np.ndarray:
+    """Apply smooth(filled (T, 3), k) to each keypoint track whose gaps are bridged linearly for the filter only;
+    frames that were missing stay NaN. Tracks with fewer than two valid frames stay as they are."""
+    out = np.where(valid[..., None], positions, np.nan)
+    frames = np.arange(positions.shape[0])
     for k in range(positions.shape[1]):
         ok = valid[:, k]
         if ok.sum() < 2:
             continue
         filled = np.stack([np.interp(frames, frames[ok], positions[ok, k, a]) for a in range(3)], axis=1)
-        out[:, k] = np.where(ok[:, None], sosfiltfilt(sos, filled, axis=0), np.nan)
+        out[:, k] = np.where(ok[:, None], smooth(filled, k), np.nan)
     return out
