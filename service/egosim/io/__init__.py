@@ -10,6 +10,7 @@ options and quirks are documented in docs/formats.md.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import math
@@ -157,38 +158,20 @@ def _reorder(session: Session | Session2D) -> Session | Session2D:
     if extra:
         raise InputError(f"the session names keypoints outside BODY_25 ({', '.join(extra[:5])}); re-import the source")
     idx = [names.index(n) if n in names else -1 for n in BODY_25]
+    # every other field (rate, times, cameras, calibration, subject, provenance) carries over unchanged
     if isinstance(session, Session):
         pos = np.full((session.n_frames, len(BODY_25), 3), np.nan)
         conf = np.zeros((session.n_frames, len(BODY_25)), dtype=np.float32)
         for j, i in enumerate(idx):
             if i >= 0:
                 pos[:, j], conf[:, j] = session.positions[:, i], session.confidence[:, i]
-        return Session(
-            positions=pos,
-            confidence=conf,
-            fps=session.fps,
-            timestamps=session.timestamps,
-            source_format=session.source_format,
-            subject=session.subject,
-            provenance=session.provenance,
-            notes=session.notes,
-        )
+        return dataclasses.replace(session, positions=pos, confidence=conf, names=BODY_25)
     pix = np.full(session.pixels.shape[:2] + (len(BODY_25), 2), np.nan)
     conf = np.zeros(session.pixels.shape[:2] + (len(BODY_25),), dtype=np.float32)
     for j, i in enumerate(idx):
         if i >= 0:
             pix[:, :, j], conf[:, :, j] = session.pixels[:, :, i], session.confidence[:, :, i]
-    return Session2D(
-        pixels=pix,
-        confidence=conf,
-        fps=session.fps,
-        camera_names=session.camera_names,
-        source_format=session.source_format,
-        calibration=session.calibration,
-        subject=session.subject,
-        provenance=session.provenance,
-        notes=session.notes,
-    )
+    return dataclasses.replace(session, pixels=pix, confidence=conf, names=BODY_25)
 
 
 def write_output(session: Session | Session2D, path: str | os.PathLike[str]) -> None:
