@@ -9,9 +9,7 @@ import itertools
 import json
 import os
 import shutil
-import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import ExitStack
@@ -20,6 +18,7 @@ from pathlib import Path
 
 import httpx
 import pytest
+from egosim.testing.services import egosim_command, free_port, unavailable
 
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -28,21 +27,6 @@ CHROMIUM_FLAGS = [
 ]
 
 
-def unavailable(reason: str) -> None:
-    if os.environ.get("EGOSIM_REQUIRE_SERVICES"):
-        pytest.fail(reason)
-    pytest.skip(reason)
-
-
-def egosim_command() -> list[str]:
-    script = Path(sys.executable).with_name("egosim")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "egosim.cli"]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- egosim serve ------------------------------------------------------------------------------------------
@@ -91,15 +75,6 @@ def served(tmp_path_factory) -> Iterator[Served]:
             proc.kill()
             proc.wait()
         log.close()
-
-
-@pytest.fixture(scope="session")
-def stick_plugin() -> str:
-    from egosim import registry
-
-    if "stick" not in registry.available():
-        unavailable("the example plugin is not installed: pip install -e tests/example_plugin")
-    return "stick"
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,30 +17,12 @@ from egosim.calibration import BodyCalibration
 from egosim.session import save_session
 from egosim.settings import Settings
 from egosim.testing.motions import supine_motion
+from egosim.testing.services import egosim_command, unavailable
 
 POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 REDIS_URL = os.environ.get("EGOSIM_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 
 
-def unavailable(reason: str) -> None:
-    """Skip, unless CI says the services must be there (EGOSIM_REQUIRE_SERVICES=1): then it is a failure."""
-    if os.environ.get("EGOSIM_REQUIRE_SERVICES"):
-        pytest.fail(reason)
-    pytest.skip(reason)
-
-
-def egosim_command() -> list[str]:
-    script = Path(sys.executable).with_name("egosim")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "egosim.cli"]
-
-
-@pytest.fixture(scope="session")
-def stick_plugin() -> str:
-    from egosim import registry
-
-    if "stick" not in registry.available():
-        unavailable("the example plugin is not installed: pip install -e tests/example_plugin")
-    return "stick"
 
 
 def make_session_file(path: Path, n_frames: int = 60, seed: int = 3) -> Path:

@@ -5,20 +5,14 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import time
 
 import httpx
 import pytest
+from egosim.testing.services import free_port
 
 pytestmark = pytest.mark.slow
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _serve(egosim_cli, env, port, log):
@@ -41,7 +35,7 @@ def test_killed_server_reruns_its_job(tmp_path, egosim_cli, stick_plugin, new_se
         "EGOSIM_DATA_DIR": str(tmp_path / "data"), "EGOSIM_HEARTBEAT_S": "0.5", "EGOSIM_STALE_AFTER_S": "2"}
     created = subprocess.run([*egosim_cli, "keys", "create", "--lab", "crash-lab"], env=env, capture_output=True, text=True)
     key = created.stdout.strip().splitlines()[-1]
-    port = _free_port()
+    port = free_port()
     with open(tmp_path / "serve.log", "ab") as log:
         first = _serve(egosim_cli, env, port, log)
         try:
