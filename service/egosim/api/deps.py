@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, Security
+from fastapi import Depends, HTTPException, Query, Request, Security
 from fastapi.security import APIKeyHeader
+from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
 from egosim.db.keys import authenticate
@@ -44,3 +45,15 @@ def current_lab(db: DbDep, key: Annotated[str | None, Security(api_key_header)])
 
 
 LabDep = Annotated[Lab, Depends(current_lab)]
+
+
+#: query parameters of the list endpoints
+LimitQuery = Annotated[int, Query(ge=1, le=500)]
+OffsetQuery = Annotated[int, Query(ge=0, le=10**9)]
+EmbodimentQuery = Annotated[str | None, Query(max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
+def page(db: Session, base: Select, order: tuple, limit: int, offset: int) -> tuple[int, list]:
+    """(rows matching `base` in all, one page of them sorted by `order`)."""
+    count = db.scalar(select(func.count()).select_from(base.subquery())) or 0
+    return count, list(db.scalars(base.order_by(*order).limit(limit).offset(offset)).all())

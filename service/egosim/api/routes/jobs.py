@@ -6,10 +6,10 @@ import logging
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
-from sqlalchemy import func, select, update
+from sqlalchemy import select, update
 
 from egosim import registry
-from egosim.api.deps import ContextDep, DbDep, DispatcherDep, LabDep
+from egosim.api.deps import ContextDep, DbDep, DispatcherDep, EmbodimentQuery, LabDep, LimitQuery, OffsetQuery, page
 from egosim.api.routes.sessions import is_id, owned_session
 from egosim.api.schemas import AnnotationOut, JobCreate, JobCreated, JobList, JobOut, JobStatus, Problem
 from egosim.db.models import Annotation, Job, utcnow
@@ -79,10 +79,10 @@ def list_jobs(
     lab: LabDep,
     db: DbDep,
     status: JobStatus | None = None,
-    embodiment: Annotated[str | None, Query(max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")] = None,
+    embodiment: EmbodimentQuery = None,
     session_id: Annotated[str | None, Query(pattern=r"^[0-9a-f]{32}$")] = None,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    limit: LimitQuery = 50,
+    offset: OffsetQuery = 0,
 ) -> JobList:
     base = select(Job).where(Job.lab_id == lab.id)
     if status:
@@ -91,8 +91,7 @@ def list_jobs(
         base = base.where(Job.embodiment == embodiment)
     if session_id:
         base = base.where(Job.session_id == session_id)
-    count = db.scalar(select(func.count()).select_from(base.subquery())) or 0
-    rows = db.scalars(base.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)).all()
+    count, rows = page(db, base, (Job.created_at.desc(), Job.id), limit, offset)
     return JobList(data=[JobOut.model_validate(j) for j in rows], count=count)
 
 

@@ -11,11 +11,11 @@ import uuid
 from pathlib import Path
 from typing import Annotated, Any
 
-from fastapi import APIRouter, File, Form, HTTPException, Query, Response, UploadFile
-from sqlalchemy import func, select, update
+from fastapi import APIRouter, File, Form, HTTPException, Response, UploadFile
+from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 
-from egosim.api.deps import ContextDep, DbDep, LabDep
+from egosim.api.deps import ContextDep, DbDep, LabDep, LimitQuery, OffsetQuery, page
 from egosim.api.schemas import Problem, SessionCreated, SessionList, SessionOut
 from egosim.db.models import Job, SessionRecord, new_id
 from egosim.errors import InputError
@@ -153,12 +153,11 @@ def upload_session(
 def list_sessions(
     lab: LabDep,
     db: DbDep,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    limit: LimitQuery = 50,
+    offset: OffsetQuery = 0,
 ) -> SessionList:
     base = select(SessionRecord).where(SessionRecord.lab_id == lab.id)
-    count = db.scalar(select(func.count()).select_from(base.subquery())) or 0
-    rows = db.scalars(base.order_by(SessionRecord.created_at.desc(), SessionRecord.id).limit(limit).offset(offset)).all()
+    count, rows = page(db, base, (SessionRecord.created_at.desc(), SessionRecord.id), limit, offset)
     return SessionList(data=[SessionOut.model_validate(r) for r in rows], count=count)
 
 
