@@ -62,13 +62,13 @@ class FloorFit:
         q[self.free] = x[6:]
         return rot0 @ pin.exp3(x[:3]), x[3:6], q
 
-    def terms(self, x: np.ndarray, target: np.ndarray, scale: float, rot0: np.ndarray, q0: np.ndarray):
+    def terms(self, x: np.ndarray, target: np.ndarray, scale: float, rot0: np.ndarray, q0: np.ndarray, fk=None):
         """Σ‖e_i‖ over the present keypoints with its gradient in x, its derivative in s, and the robot's trunk
-        length L with its gradient in x."""
+        length L with its gradient in x. `fk`: the (keypoints, Jacobians) of x's joints, when already computed."""
         idx = np.flatnonzero(np.isfinite(target).all(axis=1))
         fi, neck = self.free, INDEX["Neck"]
         rot, c, q = self.unpack(x, rot0, q0)
-        pos, jac = self.kin.keypoints_and_jacobians(q)
+        pos, jac = fk if fk is not None else self.kin.keypoints_and_jacobians(q)
         local = pos[idx] - pos[MIDHIP]
         rotated = local @ rot.T
         err = scale * rotated + c - target[idx]
@@ -131,18 +131,15 @@ def proportion_floor(
     for t in range(n):
         _, rots[t], joints[t], centres[t] = fit.frame(target[t], scale0, rots[t], joints[t], centres[t])
 
-    def trunk_length(q: np.ndarray) -> float:
-        kp = kin.keypoints(q)
-        return float(np.linalg.norm(kp[neck] - kp[MIDHIP]))
-
     def session(x: np.ndarray) -> tuple[float, np.ndarray]:
         xs = x.reshape(n, size)
         # s from the poses first: it needs every frame's trunk length
-        lengths = np.array([trunk_length(fit.unpack(xt, rots[t], joints[t])[2]) for t, xt in enumerate(xs)])
+        fks = [kin.keypoints_and_jacobians(fit.unpack(xt, rots[t], joints[t])[2]) for t, xt in enumerate(xs)]
+        lengths = np.array([np.linalg.norm(pos[neck] - pos[MIDHIP]) for pos, _ in fks])
         scale = input_trunk / lengths.mean()
         total, grads, d_scale, grad_lengths = 0.0, np.empty_like(xs), 0.0, np.empty_like(xs)
         for t in range(n):
-            value, grads[t], ds, _, grad_lengths[t] = fit.terms(xs[t], target[t], scale, rots[t], joints[t])
+            value, grads[t], ds, _, grad_lengths[t] = fit.terms(xs[t], target[t], scale, rots[t], joints[t], fks[t])
             total += value
             d_scale += ds
         # ∂s/∂L_t = −s / (T L̄)
