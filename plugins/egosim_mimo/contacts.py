@@ -1,39 +1,44 @@
-"""Keeping a posed body out of itself: find overlapping body geoms and push the joints apart.
+"""Keeping a posed body out of itself: find touching body geoms and move the joints as little as possible.
 
-`ContactResolver.resolve` projects one pose onto "no geom overlaps another by more than `allowed_overlap`":
-per iteration `mj_kinematics` + `mj_collision` list the overlapping pairs of geoms on different bodies (MuJoCo
-already skips a body's parent and the model's `<exclude>` pairs, i.e. the trunk parts that overlap by design);
-each overlap deeper than allowed becomes a row n · (J₂(p) − J₁(p)) Δq = need (the rate at which the contact
-distance grows, from the translational Jacobians of the two bodies at the contact point), and the least-norm
-Δq over the movable hinges is taken (damped, step-capped, inside the joint ranges) until every overlap is within
-the allowance. Contacts with the floor (a world geom) are handled the same way when `floor_overlap` is given.
-A negative allowance demands a gap (MuJoCo's geom margin then reports near misses too). Used by the synthetic-session generator (limbs must not pass through each other) and by the IK's optional
-`resolve_contacts` mode.
+`ContactResolver.resolve` projects one pose onto "no geom overlaps another by more than `allowed_overlap`"
+(a negative allowance demands a gap): per iteration `mj_kinematics` + `mj_collision` list the contacts between
+geoms of different bodies (MuJoCo already skips a body's parent and the model's `<exclude>` pairs, i.e. the
+trunk parts that overlap by design), each becomes a linear constraint on the change of its distance,
+n · (J₂(p) − J₁(p)) Δq (from the translational Jacobians of the two bodies at the contact point), and one QP
+(DAQP) finds the smallest joint change that meets all of them at once, inside the joint ranges, repeated
+until the step vanishes. The result depends continuously on the starting pose: there is no branch on which
+contacts happen to be violated (a least-norm step over the violated contacts alone once sent a wedged hand
+back and forth until the last bit of a float decided where it ended, so the synthetic sample differed from
+CPU to CPU), and cylinders collide as capsules (see `_collide`). Contacts with the floor (a world geom) are
+handled the same way when `floor_overlap` is given. Used by the synthetic-session generator (limbs must not
+pass through each other) and by the IK's optional `resolve_contacts` mode.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import daqp
 import mujoco
 import numpy as np
 
-#: Least-squares damping of the contact rows (m², relative to rows of order 0.01–0.1 m per rad).
-ROW_DAMPING = 1e-8
 #: Largest hinge change per iteration (rad).
-MAX_STEP = 0.2
+MAX_STEP = 0.1
 #: Extra push beyond the allowance, so the linearised step lands inside it rather than on its edge.
 OVERSHOOT_M = 5e-5
-#: A run stops when the worst excess has not improved by STALL_M in STALL_ITERATIONS iterations, and is
-#: restarted from where it got up to RESTARTS times (the contact set can switch back and forth).
-STALL_M = 1e-6
-STALL_ITERATIONS = 3
-RESTARTS = 3
+#: Contacts this much farther apart than a gap they must keep are still linearised, so a step cannot push a
+#: limb into a part it did not see (and a contact entering the margin enters with an inactive constraint).
+LOOKAHEAD_M = 5e-3
+#: The iteration has converged when no hinge moves more than this (rad; 10 nm at a 10 cm limb).
+STEP_TOLERANCE = 1e-7
+#: Cost of a contact's slack (per mm²) relative to the joint change (per rad²): contacts are met whenever
+#: they can be, and met as closely as they can be when the joint ranges make it impossible.
+SLACK_WEIGHT = 1e4
 #: Self-touch (see `resolve`): overlap of a light touch (0.15 mm presses 1.5 N through the replay's 10 N/mm
-#: skin model), how closely it is met, and the overlap any contact of a touching pair may have.
+#: skin model) and how closely it is met. No contact of a touching pair goes deeper than the touch's band, so
+#: which of two equally deep contacts is "the deepest" does not matter (else the two would take turns).
 TOUCH_DEPTH_M = 1.5e-4
 TOUCH_TOLERANCE_M = 3e-5
-TOUCH_ALLOWANCE_M = 3e-4
 #: Independent hinges that the resolver leaves alone: the trunk (it carries the root and rests on the floor).
 TRUNK_JOINTS = ("hip_lean1", "hip_rot1", "hip_bend1", "chest_lean", "chest_rot")
 #: Bodies whose floor contacts are not resolved: the trunk lies on the floor (its height comes with the root).
@@ -93,6 +98,7 @@ class ContactResolver:
                 a = m.body_parentid[a]
             self._moves[b] = bool(moving_joints.intersection(chain))
         self._body_geoms = m.geom_bodyid > 0
+        self._cylinders = self._body_geoms & (m.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER)
         # the trunk rests on the floor (its height comes with the root): only the limbs' and head's floor
         # contacts are resolved (the neck can only roll the head sphere, so those may stall: see STALL_M)
         self._resting = np.zeros(m.nbody, dtype=bool)
@@ -115,19 +121,24 @@ class ContactResolver:
 
     def _collide(self, reach: float = 0.0) -> None:
         """Contacts at the current pose; a negative allowance (a required gap) or a touch `reach` needs
-        MuJoCo's margin to see geoms that are close but not yet touching."""
+        MuJoCo's margin to see geoms that are close but not yet touching.
+
+        Cylinders collide as capsules here (the same radius and length, with round ends: a little more than the
+        cylinder, never less). MuJoCo's convex collider reports the depth of a penetrating cylinder differently
+        with and without a margin (by up to 1.6 mm at the fingers, seen on the bundled sample); every other
+        primitive pair has an exact analytic test."""
         m = self.ik.m
         self.ik._kinematics()
         margin = max(reach, -self.allowed)
+        saved = m.geom_margin.copy(), m.geom_type.copy(), m.geom_rbound.copy()
+        m.geom_type[self._cylinders] = mujoco.mjtGeom.mjGEOM_CAPSULE
+        m.geom_rbound[self._cylinders] = m.geom_size[self._cylinders, :2].sum(axis=1)
         if margin > 0:
-            saved = m.geom_margin.copy()
             m.geom_margin[self._body_geoms] = margin
-            try:
-                mujoco.mj_collision(m, self.ik.d)
-            finally:
-                m.geom_margin[:] = saved
-        else:
+        try:
             mujoco.mj_collision(m, self.ik.d)
+        finally:
+            m.geom_margin[:], m.geom_type[:], m.geom_rbound[:] = saved
 
     def overlaps(self) -> list[Overlap]:
         """Overlapping body-geom pairs at the IK's current pose (self-contacts; floor ones if enabled)."""
@@ -147,88 +158,99 @@ class ContactResolver:
             excess = max(excess, o.depth - self._allowance(o.body1, o.body2))
         return float(excess)
 
-    @staticmethod
-    def _step(a: np.ndarray, need: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        """Least-norm q + Δq with a Δq = need, over the hinges not pinned at a limit they would cross (a small
-        active set: clipping alone would throw away the step of a limb at its range end)."""
-        free = np.ones(len(q), dtype=bool)
-        dq = np.zeros(len(q))
-        for _ in range(4):
-            af = a[:, free]
-            gram = af @ af.T
-            gram.flat[:: len(need) + 1] += ROW_DAMPING
-            dq[:] = 0.0
-            dq[free] = af.T @ np.linalg.solve(gram, need)
-            biggest = np.abs(dq).max()
-            if biggest > MAX_STEP:
-                dq *= MAX_STEP / biggest
-            crossing = free & (((q + dq < lower) & (dq < 0)) | ((q + dq > upper) & (dq > 0)))
-            if not crossing.any():
-                break
-            free &= ~crossing
-        return np.clip(q + dq, lower, upper)
-
     def resolve(self, touch_pairs: frozenset[tuple[int, int]] = frozenset(), reach: float = 0.0) -> tuple[int, float]:
         """Move `ik.q` until no overlap exceeds its allowance; returns (iterations, worst remaining excess m).
 
         Body pairs in `touch_pairs` (sorted id pairs) that are less than `reach` apart are brought into a light
-        touch, TOUCH_DEPTH_M of overlap, instead (the synthetic generator's self-touch, see there). A run that
-        stalls (contact sets that switch back and forth, e.g. a hand wedged between face and arm) is restarted
-        from where it got, up to RESTARTS times."""
-        total = 0
-        for _ in range(RESTARTS + 1):
-            it, excess = self._resolve_once(touch_pairs, reach)
-            total += it
-            if excess <= 0:
-                break
-        return total, excess
+        touch, TOUCH_DEPTH_M of overlap, instead (the synthetic generator's self-touch, see there).
 
-    def _resolve_once(self, touch_pairs: frozenset[tuple[int, int]], reach: float) -> tuple[int, float]:
-        ik, m, d = self.ik, self.ik.m, self.ik.d
+        Each iteration linearises every contact within the look-ahead margin, not only the violated ones, and
+        `_step` meets all of them at once: a hand wedged between the face and an arm moves out of both instead
+        of bouncing between them. It stops when the step vanishes (STEP_TOLERANCE): a last-bit difference in
+        the start (another CPU's floating-point path) changes the result by about as much."""
+        ik = self.ik
         cols = np.flatnonzero(self.movable)
         lower, upper = ik.lower[cols], ik.upper[cols]
-        excess = 0.0
-        last_excess = np.inf
-        stalled = 0
+        # contacts are seen before their constraint can bind: a look-ahead beyond the gap to keep or the touch reach
+        margin = max(reach if touch_pairs else 0.0, -self.allowed + OVERSHOOT_M, 0.0) + LOOKAHEAD_M
+        converged = False
         for it in range(self.max_iterations + 1):
-            self._collide(reach if touch_pairs else 0.0)
-            rows, need = [], []
-            excess = -np.inf
-            con = d.contact
-            if d.ncon == 0:
+            rows, low, high, excess = self._linearise(cols, touch_pairs, reach, margin)
+            if not rows or converged or it == self.max_iterations:
                 break
-            bodies1, bodies2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
-            allow = self._allow[bodies1, bodies2]
-            dists = con.dist
-            known = ~np.isnan(allow)
-            pulled = np.zeros(len(dists), dtype=bool)
-            if touch_pairs:
-                closest: dict[tuple[int, int], int] = {}  # per touching pair its deepest contact
-                pairs = zip(np.minimum(bodies1, bodies2).tolist(), np.maximum(bodies1, bodies2).tolist())
-                for i, pair in enumerate(pairs):
-                    if pair in touch_pairs and known[i] and dists[i] < reach:
-                        allow[i] = max(allow[i], TOUCH_ALLOWANCE_M)  # a touching pair may overlap, not keep a gap
-                        if pair not in closest or dists[i] < dists[closest[pair]]:
-                            closest[pair] = i
-                for i in closest.values():  # its deepest contact goes to the touch depth
-                    pulled[i] = abs(dists[i] + TOUCH_DEPTH_M) > TOUCH_TOLERANCE_M
-            if known.any():
-                excess = float(np.max(-dists[known] - allow[known]))
-            for i in np.flatnonzero(known & ((-dists > allow) | pulled)):
-                c = con[i]
-                b1, b2, allowed, dist = int(bodies1[i]), int(bodies2[i]), float(allow[i]), float(dists[i])
-                # a little beyond the allowance (the step is linearised), or onto the touch depth
-                target = -TOUCH_DEPTH_M if pulled[i] else -allowed + OVERSHOOT_M
-                if not rows:
-                    mujoco.mj_comPos(m, d)  # mj_jac needs the com-based quantities
-                normal = c.frame[:3]
-                mujoco.mj_jac(m, d, self._jp1, None, c.pos, b1)
-                mujoco.mj_jac(m, d, self._jp2, None, c.pos, b2)
-                rows.append(normal @ (self._jp2 - self._jp1) @ self._jac_map)  # d(dist)/d(q_movable)
-                need.append(target - dist)
-            stalled = stalled + 1 if excess > last_excess - STALL_M else 0
-            if not rows or it == self.max_iterations or (stalled >= STALL_ITERATIONS and not pulled.any()):
-                break  # resolved, out of iterations, or no longer making progress
-            last_excess = min(last_excess, excess)
-            ik.q[cols] = self._step(np.array(rows), np.array(need), ik.q[cols], lower, upper)
-        return it, float(max(excess, 0.0)) if np.isfinite(excess) else 0.0
+            dq = self._step(np.array(rows), np.array(low), np.array(high), ik.q[cols], lower, upper)
+            ik.q[cols] += dq
+            converged = float(np.abs(dq).max()) < STEP_TOLERANCE
+        return it, max(excess, 0.0)
+
+    def _linearise(self, cols: np.ndarray, touch_pairs: frozenset[tuple[int, int]], reach: float, margin: float):
+        """Rows d(dist)/d(q_movable) of the contacts within `margin`, the bounds on each one's change, and the
+        worst excess over the allowances at the current pose (m; ≤ 0 when all are within)."""
+        m, d = self.ik.m, self.ik.d
+        self._collide(margin)
+        rows: list[np.ndarray] = []
+        low: list[float] = []
+        high: list[float] = []
+        if d.ncon == 0:
+            return rows, low, high, 0.0
+        con = d.contact
+        bodies1, bodies2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
+        allow = self._allow[bodies1, bodies2]
+        dists = con.dist
+        known = ~np.isnan(allow)
+        pulled = np.zeros(len(dists), dtype=bool)
+        touching = np.zeros(len(dists), dtype=bool)
+        if touch_pairs:
+            closest: dict[tuple[int, int], int] = {}  # per touching pair its deepest contact
+            pairs = zip(np.minimum(bodies1, bodies2).tolist(), np.maximum(bodies1, bodies2).tolist())
+            for i, pair in enumerate(pairs):
+                if pair in touch_pairs and known[i] and dists[i] < reach:
+                    touching[i] = True
+                    allow[i] = TOUCH_DEPTH_M + TOUCH_TOLERANCE_M  # a touching pair overlaps, it keeps no gap
+                    if pair not in closest or dists[i] < dists[closest[pair]]:
+                        closest[pair] = i
+            pulled[list(closest.values())] = True
+        excess = float(np.max(-dists[known] - allow[known])) if known.any() else 0.0
+        mujoco.mj_comPos(m, d)  # mj_jac needs the com-based quantities
+        for i in np.flatnonzero(known):
+            c = con[i]
+            b1, b2, dist = int(bodies1[i]), int(bodies2[i]), float(dists[i])
+            mujoco.mj_jac(m, d, self._jp1, None, c.pos, b1)
+            mujoco.mj_jac(m, d, self._jp2, None, c.pos, b2)
+            rows.append(c.frame[:3] @ (self._jp2 - self._jp1) @ self._jac_map)
+            if touching[i]:  # no deeper than the touch; the pair's deepest contact at the touch depth
+                low.append(-TOUCH_DEPTH_M - TOUCH_TOLERANCE_M - dist)
+                high.append(-TOUCH_DEPTH_M + TOUCH_TOLERANCE_M - dist if pulled[i] else np.inf)
+            else:  # a little inside the allowance (the step is linearised)
+                low.append(-float(allow[i]) + OVERSHOOT_M - dist)
+                high.append(np.inf)
+        return rows, low, high, excess
+
+    @staticmethod
+    def _step(
+        rows: np.ndarray, low: np.ndarray, high: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    ) -> np.ndarray:
+        """The smallest joint change Δq with low ≤ rows·Δq ≤ high, inside the joint ranges and the step cap.
+
+        Every row has a slack, penalised SLACK_WEIGHT times more than the joint change, so the QP always has a
+        solution (contacts that cannot all be met, e.g. at a range end, are met as closely as they can be) and
+        that solution is unique and continuous in the rows and bounds: no branch on which contacts happen to
+        be violated. Distances are in mm inside the QP."""
+        k, n = rows.shape
+        a = np.hstack([rows * 1000.0, np.eye(k)])
+        cost = np.concatenate([np.ones(n), np.full(k, SLACK_WEIGHT)])
+        box_low = np.minimum(np.maximum(lower - q, -MAX_STEP), 0.0)  # the box holds Δq = 0: always feasible
+        box_high = np.maximum(np.minimum(upper - q, MAX_STEP), 0.0)
+        upper_bounds = np.concatenate([box_high, np.full(k, np.inf), high * 1000.0])
+        lower_bounds = np.concatenate([box_low, np.full(k, -np.inf), low * 1000.0])
+        x, _, flag, _ = daqp.solve(
+            np.diag(cost),
+            np.zeros(n + k),
+            a,
+            upper_bounds,
+            lower_bounds,
+            np.zeros(n + 2 * k, dtype=np.int32),
+        )
+        if flag < 1:  # cannot happen with slacks and a box that holds 0; never move on a solver failure
+            return np.zeros(n)
+        return np.clip(x[:n], box_low, box_high)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import egosim
 import numpy as np
 import pytest
 from egosim.session import load_session
-from egosim_mimo.synthetic import synthetic_sessions
+from egosim_mimo.synthetic import REPRODUCIBLE_M, raw_motion, repaired_motion, synthetic_sessions
 
 SAMPLES = Path(egosim.__file__).parent / "samples"
 
@@ -45,10 +48,8 @@ def test_bundled_sample_files():
 
 @pytest.mark.slow
 def test_bundled_sample_is_reproducible_from_its_seed():
-    """The seed fixes the noise and the dropout exactly, on any machine. The motion itself is reproduced exactly
-    only on a CPU with the same floating-point path: the contact resolution branches on overlaps of a few µm,
-    and a last-bit difference (seen: an AVX-512 machine regenerating a sample made elsewhere) sends some stretches
-    of frames down another branch. So the poses are compared by how much of the session agrees."""
+    """The seed fixes the noise and the dropout exactly, and the motion within REPRODUCIBLE_M on every keypoint of
+    every frame, on any CPU (the generator is continuous in its floating-point inputs: see the next tests)."""
     noisy_path, clean_path = SAMPLES / "synthetic_infant.npz", SAMPLES / "synthetic_infant_clean.npz"
     if not noisy_path.exists():
         pytest.skip("bundled samples not generated yet (python -m egosim_mimo.synthetic service/egosim/samples)")
@@ -59,6 +60,49 @@ def test_bundled_sample_is_reproducible_from_its_seed():
     np.testing.assert_allclose(
         regenerated.positions - regenerated_clean.positions, noisy.positions - clean.positions, atol=1e-12
     )
-    worst = np.nanmax(np.linalg.norm(regenerated_clean.positions - clean.positions, axis=-1), axis=1)
-    assert np.mean(worst < 1e-3) > 0.5, f"only {np.mean(worst < 1e-3):.0%} of frames within 1 mm"
-    assert np.mean(worst) < 0.01
+    worst = np.linalg.norm(regenerated_clean.positions - clean.positions, axis=-1).max(axis=1)
+    assert (worst < REPRODUCIBLE_M).all(), (
+        f"{(worst >= REPRODUCIBLE_M).sum()} frames differ by more than {REPRODUCIBLE_M * 1e6:.0f} µm "
+        f"(worst {worst.max() * 1e6:.3f} µm at frame {worst.argmax()})"
+    )
+
+
+#: Long enough for the self-contact repair to matter: hands on thighs, arms against the head, wedged limbs.
+PATH_FRAMES = 600
+
+
+def _repaired(perturbation: float = 0.0) -> np.ndarray:
+    ik, q, roots, _ = raw_motion(0, PATH_FRAMES, 30.0, 4.0)
+    q = q + perturbation * np.random.default_rng(7).standard_normal(q.shape)
+    return repaired_motion(ik, q, roots, 30.0)[0]
+
+
+@pytest.mark.slow
+def test_motion_is_continuous_in_its_input():
+    """Noise 10⁶ times larger than a last-bit difference in every raw joint angle moves no keypoint by more than
+    REPRODUCIBLE_M: the floor and self-contact repairs have no branch that a tie in the last bit decides (the
+    earlier resolver moved limbs by up to 0.6 rad under 1e-13 rad)."""
+    worst = np.linalg.norm(_repaired(1e-10) - _repaired(), axis=-1).max()
+    assert worst < REPRODUCIBLE_M, f"{worst * 1e6:.3f} µm"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "cpu_path",
+    [{"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4"}, {"OPENBLAS_CORETYPE": "Prescott"}],
+    ids=["numpy-without-avx2", "openblas-sse3-kernels"],
+)
+def test_motion_does_not_depend_on_the_floating_point_path(tmp_path, cpu_path):
+    """Another CPU in miniature: numpy's SIMD kernels (its AVX2/AVX-512 transcendentals round differently) and
+    OpenBLAS's kernels (solves sum in another order) switched to older ones in a fresh interpreter."""
+    out = tmp_path / "keypoints.npy"
+    script = (
+        "import sys, numpy as np\n"
+        "sys.path.insert(0, sys.argv[2])\n"
+        "from test_synthetic import _repaired\n"
+        "np.save(sys.argv[1], _repaired())\n"
+    )
+    env = {**os.environ, **cpu_path}
+    subprocess.run([sys.executable, "-c", script, str(out), str(Path(__file__).parent)], env=env, check=True)
+    worst = np.linalg.norm(np.load(out) - _repaired(), axis=-1).max()
+    assert worst < REPRODUCIBLE_M, f"{worst * 1e6:.3f} µm"
