@@ -202,9 +202,11 @@ def test_cancel_from_the_list_and_the_detail_while_the_list_refreshes_itself(ser
     save_session(supine_motion(BodyCalibration.for_age(6.0), n_frames=1500, fps=30.0, seed=5), tmp_path / "long.npz")
     with served.client() as api, open(tmp_path / "long.npz", "rb") as fh:
         session = api.post("/api/v1/sessions", files={"file": ("long.npz", fh)}, data={"name": "long"}).json()
-        # The long job plays back at real time (50 s), so it is surely still running when it is cancelled.
+        # The long job holds half-way until a file that never appears, so it is still running when cancelled
+        # however fast or slow the machine is.
+        held = {"hold_until": str(tmp_path / "never")}
         ids = [api.post("/api/v1/jobs", json={"session_id": session["id"], "embodiment": "stick", "options": options}).json()["id"]
-               for options in ({"pace": 1.0}, {}, {})]
+               for options in (held, {}, {})]
     long_job, by_api, by_list = ids
 
     page.goto(f"{served.url}/dashboard/#/jobs")

@@ -56,16 +56,17 @@ def test_sigkilled_worker_job_is_rerun_exactly_once(deployed, new_session_file, 
     from egosim.db.engine import Database
     from egosim.db.models import Artifact, Job, Report
 
-    path = new_session_file(120, seed=5)  # 4 s of session time, replayed in real time (pace 1.0)
+    path = new_session_file(120, seed=5)
+    release = tmp_path / "release"  # the replay holds half-way until this exists: killed mid-run on any machine
     with deployed.client() as client:
         sid = upload_file(client, path).json()["id"]
         first = deployed.start_worker()
-        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "stick", "options": {"pace": 1.0}})
+        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "stick", "options": {"hold_until": str(release)}})
         job_id = r.json()["id"]
         deadline = time.monotonic() + 60
-        while True:  # wait until the replay is well under way
+        while True:  # wait until the replay is held half-way
             job = client.get(f"/api/v1/jobs/{job_id}").json()
-            if job["status"] == "running" and job["progress"] > 0.6:
+            if job["status"] == "running" and job["progress"] >= 0.5:
                 break
             assert job["status"] in ("queued", "running"), (job, _logs(deployed))
             assert time.monotonic() < deadline, (job, _logs(deployed))
@@ -77,6 +78,7 @@ def test_sigkilled_worker_job_is_rerun_exactly_once(deployed, new_session_file, 
         assert client.get(f"/api/v1/jobs/{job_id}").json()["status"] == "running"
         assert client.get(f"/api/v1/jobs/{job_id}/artifacts").json() == []  # nothing half-written is visible
 
+        release.touch()
         deployed.start_worker()  # finds the stale job (no heartbeat for EGOSIM_STALE_AFTER_S) and re-queues it
         job = wait_job(client, job_id, timeout=90)
         assert job["status"] == "succeeded", (job, _logs(deployed))

@@ -74,7 +74,7 @@ def test_reports_and_keypoint_errors_are_rows(embedded, session_file, stick_plug
     db.dispose()
 
 
-def test_job_validation_and_cancel(embedded, session_file, stick_plugin, wait_job, upload_file):
+def test_job_validation_and_cancel(embedded, session_file, stick_plugin, wait_job, upload_file, tmp_path):
     with embedded.client() as client:
         sid = upload_file(client, session_file).json()["id"]
         r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "no-such-body"})
@@ -86,8 +86,10 @@ def test_job_validation_and_cancel(embedded, session_file, stick_plugin, wait_jo
         r = client.post("/api/v1/jobs", json={"session_id": "0" * 32, "embodiment": stick_plugin})
         assert r.status_code == 404
 
-        # A slow job (real-time replay) cancelled while it runs stops and never publishes artifacts.
-        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "options": {"pace": 1.0}})
+        # A job cancelled while it runs (held half-way until a file that never appears) stops and never
+        # publishes artifacts.
+        held = {"hold_until": str(tmp_path / "never")}
+        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "options": held})
         job_id = r.json()["id"]
         wait_job(client, job_id, until=("running",))
         r = client.post(f"/api/v1/jobs/{job_id}/cancel")

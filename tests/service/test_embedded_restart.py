@@ -36,19 +36,21 @@ def test_killed_server_reruns_its_job(tmp_path, egosim_cli, stick_plugin, new_se
     created = subprocess.run([*egosim_cli, "keys", "create", "--lab", "crash-lab"], env=env, capture_output=True, text=True)
     key = created.stdout.strip().splitlines()[-1]
     port = free_port()
+    release = tmp_path / "release"  # the replay holds half-way until this exists: killed mid-run on any machine
     with open(tmp_path / "serve.log", "ab") as log:
         first = _serve(egosim_cli, env, port, log)
         try:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"X-API-Key": key}, timeout=30) as client:
                 sid = upload_file(client, new_session_file(120, seed=8)).json()["id"]
                 job_id = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin,
-                                                           "options": {"pace": 1.0}}).json()["id"]
-                while (job := client.get(f"/api/v1/jobs/{job_id}").json())["progress"] < 0.6:
+                                                           "options": {"hold_until": str(release)}}).json()["id"]
+                while (job := client.get(f"/api/v1/jobs/{job_id}").json())["progress"] < 0.5:
                     assert job["status"] in ("queued", "running"), job
                     time.sleep(0.05)
         finally:
             os.killpg(first.pid, signal.SIGKILL)
             first.wait(timeout=10)
+        release.touch()
         second = _serve(egosim_cli, env, port, log)
         try:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"X-API-Key": key}, timeout=30) as client:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -115,10 +116,14 @@ class StickFigure(Embodiment):
         if T > 1:  # rotation of the head direction between frames, as an angular velocity
             gyro[1:] = np.cross(facing[:-1], facing[1:]) / dt[1:, None]
         pace = float(self.options["pace"])
+        hold = Path(self.options["hold_until"]) if self.options["hold_until"] else None
         started = time.monotonic()
         for t in range(T):
             if pace > 0:  # real-time (or slowed) playback: wait until this frame's session time
                 time.sleep(max(0.0, started + pace * (t_s[t] - t_s[0]) - time.monotonic()))
+            while hold is not None and t == T // 2 and not hold.exists():
+                progress(t / T, "held")  # a cancel or a takeover ends the run here
+                time.sleep(0.02)
             t_ns = int(round(t_s[t] * 1e9))
             quats = np.vstack([retargeted.root_poses[t, 3:], _quat_z_to(bone_dirs[t])])
             sink.write_transforms(t_ns, ["world"] * (1 + len(children)), ["stick/MidHip", *(f"stick/{c}" for c in children)],

@@ -11,5 +11,7 @@ MANIFEST = Manifest(
     modalities=("proprioception", "vestibular"),
     # pace: 0 replays as fast as possible; 1.0 replays in real time (session time), e.g. for a live viewer
     # face_touch_m: a wrist closer than this to the nose is annotated as a hand-to-face event
-    default_options={"bone_scale": 1.0, "pace": 0.0, "face_touch_m": 0.06},
+    # hold_until: a path; the replay waits half-way until that file exists (tests stop a job mid-run with it,
+    # whatever the machine's speed)
+    default_options={"bone_scale": 1.0, "pace": 0.0, "face_touch_m": 0.06, "hold_until": ""},
 )
