@@ -1,5 +1,9 @@
 """Suite-wide setup. MuJoCo fixes its OpenGL backend at first import, so headless EGL is chosen before any
-test module imports it (an explicit MUJOCO_GL in the environment wins)."""
+test module imports it (an explicit MUJOCO_GL in the environment wins).
+
+Hypothesis draws the same examples on every run and keeps no example database, so a property test's verdict
+does not depend on earlier runs or on the machine; `HYPOTHESIS_PROFILE=explore` draws new ones (and remembers
+failures) for a developer hunting bugs."""
 
 import os
 
@@ -7,6 +11,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(scope="session")

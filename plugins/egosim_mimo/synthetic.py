@@ -268,8 +268,9 @@ def raw_motion(seed: int, n_frames: int, fps: float, age_months: float):
 def repaired_motion(ik: KeypointIK, q: np.ndarray, roots: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Limbs out of the floor and body parts out of each other: ((T, 25, 3) keypoints, (T, n) joint angles).
 
-    A continuous function of its input (no step in it branches on a tie that the last bit of a float decides):
-    `tests/plugins/mimo/test_synthetic.py` perturbs the input and changes the CPU's floating-point paths and
+    Insensitive to the last bits of its input: the self-contact repair is continuous in the pose (see
+    `ContactResolver`), and the floor fix's bisection decides on clearances far from their threshold.
+    `tests/plugins/mimo/test_synthetic.py` perturbs the input and switches the CPU's floating-point paths and
     finds every keypoint within REPRODUCIBLE_M."""
     q = smooth_joints(keep_limbs_above_floor(ik, q, roots, fps), ik.lower, ik.upper, fps)
     q = separate_body_parts(ik, q, roots, fps)

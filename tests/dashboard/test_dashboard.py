@@ -151,7 +151,8 @@ def test_upload_run_a_job_and_read_its_report(served, page, session_file, stick_
     page.screenshot(SCREENSHOT_DIR / "egosim-dashboard-jobs.png")
     page.eval("(s => { s.value = 'failed'; s.dispatchEvent(new Event('change', {bubbles: true})); })"
               "(document.querySelector('#filter-status'))")
-    page.wait_for("document.querySelector('#job-list').innerText.includes('No jobs match')")
+    # the failed filter drops this (succeeded) job; other tests on this server may have failed jobs of their own
+    page.wait_for(f"!document.querySelector(\"#job-list a[href='#/jobs/{job_id}']\")")
 
     # Deleting the session (two clicks) removes it and its jobs.
     page.click("a[data-nav=sessions]")
@@ -168,7 +169,9 @@ def test_upload_run_a_job_and_read_its_report(served, page, session_file, stick_
 def test_wrong_key_shows_the_api_error(served, page):
     page.goto(f"{served.url}/dashboard/#/plugins")
     enter_key(page, "egk_not-a-real-key")
-    text = page.wait_for("(e => e.hidden ? '' : e.innerText)(document.querySelector('#error'))")
+    # waits for this key's error itself: an error from the keyless page load must not be taken for it
+    text = page.wait_for("(e => !e.hidden && e.innerText.includes('invalid or revoked') ? e.innerText : '')"
+                         "(document.querySelector('#error'))")
     assert "invalid or revoked API key" in text and "401" in text
     page.screenshot(SCREENSHOT_DIR / "egosim-dashboard-wrong-key.png")
 

@@ -52,7 +52,8 @@ def test_upload_job_download(embedded, session_file, stick_plugin, wait_job, upl
 
         listed = client.get("/api/v1/jobs", params={"status": "succeeded", "embodiment": "stick"}).json()
         assert job["id"] in [j["id"] for j in listed["data"]] and listed["count"] >= 1
-        assert client.get("/api/v1/jobs", params={"status": "failed"}).json()["count"] == 0
+        failed = client.get("/api/v1/jobs", params={"status": "failed", "limit": 500}).json()["data"]
+        assert job["id"] not in [j["id"] for j in failed]  # (other tests of this module's server may fail jobs)
 
         reports = client.get("/api/v1/reports", params={"embodiment": "stick"}).json()
         row = next(r for r in reports["data"] if r["job_id"] == job["id"])

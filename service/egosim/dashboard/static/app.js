@@ -44,24 +44,29 @@ async function route(moved = false) {
   renderCount += 1;
   clearError();
   const { parts, params } = parseRoute();
-  const view = parts[0] || "jobs";
+  const name = parts[0] || "jobs";
   for (const link of document.querySelectorAll("[data-nav]")) {
-    if (link.dataset.nav === view) link.setAttribute("aria-current", "page");
+    if (link.dataset.nav === name) link.setAttribute("aria-current", "page");
     else link.removeAttribute("aria-current");
   }
-  const ctx = { main, params, showError, clearError, refreshLater, isCurrent: ((n) => () => n === renderCount)(renderCount) };
-  main.replaceChildren();
+  // Each render draws into its own container and reports errors only while it is the current one: a slow
+  // request of a view the user has left can neither append to the next view nor show its error there.
+  const current = ((n) => () => n === renderCount)(renderCount);
+  const view = document.createElement("div");
+  main.replaceChildren(view);
+  const ctx = { main: view, params, showError: (err) => { if (current()) showError(err); }, clearError, refreshLater, isCurrent: current };
   main.setAttribute("aria-busy", "true");
   try {
-    if (view === "plugins") await renderPlugins(ctx);
-    else if (view === "sessions") await renderSessions(ctx);
-    else if (view === "jobs" && parts[1]) await renderJob(ctx, decodeURIComponent(parts[1]));
+    if (name === "plugins") await renderPlugins(ctx);
+    else if (name === "sessions") await renderSessions(ctx);
+    else if (name === "jobs" && parts[1]) await renderJob(ctx, decodeURIComponent(parts[1]));
     else await renderJobs(ctx);
   } catch (err) {
-    showError(err);
+    ctx.showError(err);
   } finally {
-    main.removeAttribute("aria-busy");
+    if (current()) main.removeAttribute("aria-busy");
   }
+  if (!current()) return;
   const heading = main.querySelector("h1");
   if (heading && (moved || document.activeElement === document.body)) heading.focus({ preventScroll: true });
 }
