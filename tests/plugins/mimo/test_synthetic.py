@@ -98,11 +98,10 @@ def test_motion_does_not_depend_on_the_floating_point_path(tmp_path, cpu_path):
     out = tmp_path / "keypoints.npy"
     script = (
         "import sys, numpy as np\n"
-        "sys.path.insert(0, sys.argv[2])\n"
-        "from test_synthetic import _repaired\n"
-        "np.save(sys.argv[1], _repaired())\n"
+        "from egosim_mimo.synthetic import raw_motion, repaired_motion\n"
+        f"ik, q, roots, _ = raw_motion(0, {PATH_FRAMES}, 30.0, 4.0)\n"
+        "np.save(sys.argv[1], repaired_motion(ik, q, roots, 30.0)[0])\n"
     )
-    env = {**os.environ, **cpu_path}
-    subprocess.run([sys.executable, "-c", script, str(out), str(Path(__file__).parent)], env=env, check=True)
+    subprocess.run([sys.executable, "-c", script, str(out)], env={**os.environ, **cpu_path}, check=True)
     worst = np.linalg.norm(np.load(out) - _repaired(), axis=-1).max()
     assert worst < REPRODUCIBLE_M, f"{worst * 1e6:.3f} µm"
