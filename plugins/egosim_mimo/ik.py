@@ -22,12 +22,15 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from egosim.keypoints import BODY_25
 from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from egosim_mimo.model import BodyModel
 
+#: BODY_25 keypoints of the trunk (pelvis and shoulder girdle), which place the root at a cold start.
+TRUNK_KEYPOINTS = np.isin(np.array(BODY_25), ("MidHip", "RHip", "LHip", "Neck", "RShoulder", "LShoulder"))
 #: Levenberg damping added to the normal equations (relative to their scale, which is ~1e-2 for hinges).
 DAMPING = 1e-9
 #: Posture weight of hinges that move no keypoint site (their Jacobian column is zero in every pose).
@@ -203,13 +206,18 @@ class KeypointIK:
         return jac
 
     # -- solving --------------------------------------------------------------------------------------
-    def initialise(self, targets: np.ndarray, valid: np.ndarray) -> None:
-        """Cold start: rest pose, root placed by a rigid fit of the trunk keypoints."""
-        self.q = self.rest.copy()
+    def initialise(
+        self, targets: np.ndarray, valid: np.ndarray, whole_body: bool = False, posture: np.ndarray | None = None
+    ) -> None:
+        """Cold start: the rest pose (or `posture`), root placed by a rigid fit of the trunk keypoints (of all
+        when `whole_body`, or when fewer than three trunk keypoints are seen)."""
+        self.q = (self.rest if posture is None else posture).copy()
         self.root_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self.root_pos = np.zeros(3)
         rest_sites = self.sites()
-        ok = valid.copy()
+        # the trunk is rigid enough to place the root; limbs in the rest pose (stretched out) would tilt it
+        trunk = valid & TRUNK_KEYPOINTS
+        ok = trunk if trunk.sum() >= 3 and not whole_body else valid.copy()
         if ok.sum() >= 3:
             q = kabsch_quat(rest_sites[ok], targets[ok])
             rot = np.zeros(9)
@@ -397,6 +405,23 @@ def _retry(
     return FrameResult(first.iterations + best.iterations, best.converged, best.residual_m)
 
 
+def _cold_start(ik: KeypointIK, targets: np.ndarray, ok: np.ndarray, weights: np.ndarray | None) -> FrameResult:
+    """The first frame has no previous pose to start from: three starts (the rest pose with the root placed by
+    the trunk and by the whole body, and the middle of every joint's range), whichever fits best. A single start
+    from the stretched-out rest pose can end 70 mm off on a supine infant with flexed limbs, or with an arm
+    folded the wrong way."""
+    best, best_state = None, None
+    middle = np.where(ik.unobserved, ik.rest, (ik.lower + ik.upper) / 2)
+    for whole_body, posture in ((False, None), (True, None), (False, middle)):
+        ik.initialise(targets, ok, whole_body=whole_body, posture=posture)
+        res = ik.solve(targets, ok, max_iterations=max(200, ik.max_iterations), weights=weights)
+        if best is None or res.residual_m < best.residual_m:
+            best, best_state = res, ik.state()
+    ik.restore(best_state)
+    ik.q_prev = ik.q.copy()
+    return best
+
+
 def solve_sequence(
     ik: KeypointIK,
     targets: np.ndarray,
@@ -423,8 +448,7 @@ def solve_sequence(
         wt = None if weights is None else weights[t]
         if ok.sum() >= 3:
             if not started:
-                ik.initialise(targets[t], ok)
-                res = ik.solve(targets[t], ok, max_iterations=max(200, ik.max_iterations), weights=wt)
+                res = _cold_start(ik, targets[t], ok, wt)
                 started = True
                 previous = None
             else:

@@ -1,9 +1,13 @@
 """Body calibration: this infant's segment lengths from the data, age-typical sizes for the rest.
 
-Every embodiment plugin receives a `BodyCalibration`. Lengths come from the median over frames of each bone
-(robust to outliers and dropped keypoints); what keypoints cannot determine (limb radii, hand and foot
-breadths, head size) comes from infant anthropometry at the given age (`egosim.anthropometry`), scaled by how
-much this body's measured lengths differ from the age-typical ones, so adult-sized data gets adult-sized widths.
+Every embodiment plugin receives a `BodyCalibration`. Lengths come from each bone's confidence-weighted
+median over the frames where both ends are seen, after rejecting outlying frames (beyond OUTLIER_MADS robust
+standard deviations): robust to glitches and dropped keypoints, and usable from a single frame. What keypoints
+cannot determine (limb radii, hand and foot breadths, head size) comes from infant anthropometry at the given
+age (`egosim.anthropometry`), scaled by how much this body's measured lengths differ from the age-typical ones,
+so adult-sized data gets adult-sized widths. A measured length is combined with the typical one by their
+uncertainties (`calibrate_from_bones`): `uncertainty` says how well each value is determined, `data_weight`
+how much of it is the data's.
 """
 
 from __future__ import annotations
@@ -18,8 +22,18 @@ from egosim import anthropometry as anthro
 from egosim.errors import InputError
 from egosim.session import Session
 
-#: Fewest frames in which both ends of a bone must be seen for its length to count as measured.
+#: Fewest frames in which both ends of a bone must be seen for its length to count as measured (a session
+#: shorter than twice this needs half its frames: a single frame is enough for a one-frame session).
 MIN_FRAMES_PER_BONE = 5
+#: Frames whose bone length is farther than this many robust standard deviations (1.4826 · MAD) from the median
+#: are outliers (a swapped or misdetected keypoint) and are left out.
+OUTLIER_MADS = 4.0
+#: Frame-to-frame variation of a bone's measured length assumed where a session is too short (< 3 frames) to
+#: show its own: 5% of the length, typical of markerless keypoints (our estimate).
+SHORT_SESSION_BONE_CV = 0.05
+#: Spread of a segment's length between bodies of the same overall size, as a fraction of the age-typical
+#: value scaled to this body (our estimate).
+PROPORTION_CV = 0.06
 
 #: Calibration field -> the bones (both sides where paired) whose median length measures it.
 MEASURED_BY: dict[str, tuple[tuple[str, str], ...]] = {
@@ -68,6 +82,13 @@ class BodyCalibration:
     sources: dict[str, str] = field(default_factory=dict)
     #: median length (m) of every canonical bone seen often enough, keyed "A-B"
     bones: dict[str, float] = field(default_factory=dict)
+    #: per measured field: standard deviation of its value (m), from the spread of its bones over frames
+    uncertainty: dict[str, float] = field(default_factory=dict)
+    #: per measured field: how much of its value is the data's (1) rather than typical proportions' (0)
+    data_weight: dict[str, float] = field(default_factory=dict)
+    #: per bone "A-B": frames used (outliers left out) and the frame-to-frame robust standard deviation (m)
+    bone_frames: dict[str, int] = field(default_factory=dict)
+    bone_spread: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -82,12 +103,13 @@ class BodyCalibration:
         return calibrate_from_bones({}, age_months)
 
     def scaled(self, factor: float) -> BodyCalibration:
-        """Every length multiplied by `factor` (sources kept)."""
+        """Every length multiplied by `factor` (sources, frame counts and weights kept)."""
         data = self.to_dict()
         for key, value in data.items():
-            if key not in ("age_months", "sources", "bones", "size_factor"):
+            if isinstance(value, float) and key not in ("age_months", "size_factor"):
                 data[key] = value * factor
-        data["bones"] = {k: v * factor for k, v in self.bones.items()}
+        for key in ("bones", "bone_spread", "uncertainty"):
+            data[key] = {k: v * factor for k, v in data[key].items()}
         data["size_factor"] = self.size_factor * factor
         return BodyCalibration.from_dict(data)
 
@@ -121,47 +143,116 @@ def age_defaults(age_months: float) -> dict[str, float]:
     }
 
 
-def bone_lengths(session: Session, min_confidence: float = 0.0) -> dict[str, float]:
-    """Median length of every canonical bone pair in `MEASURED_BY` seen in enough frames."""
+@dataclass
+class BoneMeasurement:
+    length: float  # m, confidence-weighted median over the inlier frames
+    frames: int  # frames used
+    spread: float  # m, robust standard deviation of the length over those frames (0 from one frame)
+
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The value at which half of the total weight lies on either side (interpolated at an exact half)."""
+    order = np.argsort(values)
+    v, w = values[order], weights[order]
+    cum = np.cumsum(w)
+    half = cum[-1] / 2
+    i = int(np.searchsorted(cum, half))
+    if np.isclose(cum[i], half) and i + 1 < len(v):
+        return float((v[i] + v[i + 1]) / 2)
+    return float(v[i])
+
+
+def measure_bone(lengths: np.ndarray, weights: np.ndarray) -> BoneMeasurement:
+    """Robust length of one bone from its per-frame lengths and weights (detector confidences)."""
+    median = float(np.median(lengths))
+    mad_sd = 1.4826 * float(np.median(np.abs(lengths - median)))
+    keep = np.abs(lengths - median) <= OUTLIER_MADS * mad_sd if mad_sd > 0 else np.ones(len(lengths), dtype=bool)
+    kept, w = lengths[keep], weights[keep]
+    length = weighted_median(kept, w) if w.sum() > 0 else float(np.median(kept))
+    spread = 1.4826 * float(np.median(np.abs(kept - np.median(kept)))) if len(kept) > 2 else 0.0
+    return BoneMeasurement(length, int(keep.sum()), spread)
+
+
+def bone_measurements(session: Session, min_confidence: float = 0.0) -> dict[str, BoneMeasurement]:
+    """Robust length of every canonical bone pair in `MEASURED_BY` seen in enough frames."""
     valid = session.valid(min_confidence)
-    out: dict[str, float] = {}
+    needed = min(MIN_FRAMES_PER_BONE, max(1, session.n_frames // 2))
+    out: dict[str, BoneMeasurement] = {}
     pairs = {pair for pairs in MEASURED_BY.values() for pair in pairs}
     for a, b in sorted(pairs):
         if a not in session.names or b not in session.names:
             continue
         ia, ib = session.index(a), session.index(b)
         ok = valid[:, ia] & valid[:, ib]
-        if ok.sum() < MIN_FRAMES_PER_BONE:
+        if ok.sum() < needed:
             continue
         lengths = np.linalg.norm(session.positions[ok, ia] - session.positions[ok, ib], axis=-1)
-        length = float(np.median(lengths))
-        if length > 1e-4:
-            out[f"{a}-{b}"] = length
+        weights = np.minimum(session.confidence[ok, ia], session.confidence[ok, ib]).astype(float)
+        measured = measure_bone(lengths, weights)
+        if measured.length > 1e-4:
+            out[f"{a}-{b}"] = measured
     return out
 
 
 def calibrate(session: Session, age_months: float | None = None, min_confidence: float = 0.0) -> BodyCalibration:
-    """Estimate a `BodyCalibration` from a whole session."""
+    """Estimate a `BodyCalibration` from a session of any length (one frame included)."""
     age = age_months if age_months is not None else session.subject.age_months
-    return calibrate_from_bones(bone_lengths(session, min_confidence), age)
+    measured = bone_measurements(session, min_confidence)
+    calibration = calibrate_from_bones(
+        {k: m.length for k, m in measured.items()}, age, {k: _standard_error(m) for k, m in measured.items()}
+    )
+    calibration.bone_frames = {k: m.frames for k, m in measured.items()}
+    calibration.bone_spread = {k: m.spread for k, m in measured.items()}
+    return calibration
 
 
-def calibrate_from_bones(bones: dict[str, float], age_months: float | None) -> BodyCalibration:
+def _standard_error(m: BoneMeasurement) -> float:
+    """Standard error (m) of a bone's median length: ≈ 1.2533 σ/√n from its spread over frames, or from
+    SHORT_SESSION_BONE_CV where too few frames show a spread."""
+    sd = m.spread if m.frames >= 3 else SHORT_SESSION_BONE_CV * m.length
+    return 1.2533 * sd / math.sqrt(m.frames)
+
+
+def calibrate_from_bones(
+    bones: dict[str, float], age_months: float | None, errors: dict[str, float] | None = None
+) -> BodyCalibration:
+    """A calibration from measured bone lengths (m, keyed "A-B"). With `errors` (each bone's standard error,
+    m), each measured value is combined with its age-typical value scaled to this body (the prior, PROPORTION_CV
+    of it as standard deviation) by their inverse variances: a long session is its own measurement, a single
+    noisy frame is pulled part of the way towards typical proportions. `data_weight` says how far."""
     age = anthro.DEFAULT_AGE_MONTHS if age_months is None else float(age_months)
     if not (anthro.MIN_AGE <= age <= anthro.MAX_AGE):
         raise InputError(f"age {age:g} months is outside 0–24; pass --age-months between 0 and 24")
     defaults = age_defaults(age)
     values: dict[str, float] = {}
     sources: dict[str, str] = {}
+    uncertainty: dict[str, float] = {}
+    data_weight: dict[str, float] = {}
     for name, pairs in MEASURED_BY.items():
-        seen = [bones[f"{a}-{b}"] for a, b in pairs if f"{a}-{b}" in bones]
+        seen = [f"{a}-{b}" for a, b in pairs if f"{a}-{b}" in bones]
         if seen:
-            values[name] = float(np.mean(seen))
+            values[name] = float(np.mean([bones[k] for k in seen]))
             sources[name] = "data"
+            if errors is not None:  # the mean of its bones' lengths
+                uncertainty[name] = math.sqrt(sum(errors[k] ** 2 for k in seen)) / len(seen)
     ratios = [values[n] / defaults[n] for n in values]
     size_factor = float(np.median(ratios)) if ratios else 1.0
     for name, default in defaults.items():
         if name not in values:
             values[name] = default * size_factor
             sources[name] = "age-scaled" if ratios else "age"
-    return BodyCalibration(age_months=age, size_factor=size_factor, sources=sources, bones=dict(bones), **values)
+        elif name in uncertainty:
+            prior, prior_sd = default * size_factor, PROPORTION_CV * default * size_factor
+            weight = prior_sd**2 / (prior_sd**2 + uncertainty[name] ** 2)
+            values[name] = weight * values[name] + (1 - weight) * prior
+            uncertainty[name] = math.sqrt(weight) * uncertainty[name]  # the combined standard deviation
+            data_weight[name] = weight
+    return BodyCalibration(
+        age_months=age,
+        size_factor=size_factor,
+        sources=sources,
+        bones=dict(bones),
+        uncertainty=uncertainty,
+        data_weight=data_weight,
+        **values,
+    )

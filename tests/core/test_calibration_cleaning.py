@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 from egosim import anthropometry
-from egosim.calibration import BodyCalibration, calibrate
+from egosim.calibration import BodyCalibration, calibrate, measure_bone, weighted_median
 from egosim.cleaning import CleaningOptions, clean, fill_gaps, lowpass
 from egosim.errors import InputError
 from egosim.keypoints import INDEX
@@ -31,6 +31,70 @@ def test_calibration_recovers_segment_lengths_under_noise_and_outliers():
     for name in ("upper_arm", "forearm", "thigh", "shank", "trunk_length", "hip_width"):
         assert getattr(c, name) == pytest.approx(getattr(truth, name), abs=0.004), name
     assert c.size_factor == pytest.approx(1.0, abs=0.05)
+
+
+def test_weighted_median_on_hand_made_cases():
+    values = np.array([3.0, 1.0, 2.0, 10.0])
+    assert weighted_median(values, np.ones(4)) == 2.5  # an exact half: between the two middle values
+    assert weighted_median(values, np.array([1.0, 1.0, 1.0, 0.0])) == 2.0  # a zero weight counts for nothing
+    assert weighted_median(values, np.array([0.1, 0.1, 0.1, 5.0])) == 10.0  # one confident frame outweighs three
+
+
+def test_bone_measurement_leaves_out_outlying_frames_and_states_its_spread():
+    rng = np.random.default_rng(1)
+    lengths = 0.1 + rng.normal(0, 0.002, 200)
+    lengths[::10] = 0.35  # a swapped keypoint in 10% of the frames
+    measured = measure_bone(lengths, np.ones(200))
+    assert measured.frames == 180
+    assert measured.length == pytest.approx(0.1, abs=0.001)
+    assert measured.spread == pytest.approx(0.002, rel=0.2)
+    one = measure_bone(np.array([0.12]), np.array([0.9]))
+    assert (one.length, one.frames, one.spread) == (0.12, 1, 0.0)
+
+
+@pytest.mark.parametrize("n_frames", [1, 3])
+def test_a_short_session_is_calibrated_from_its_own_bones(n_frames):
+    """A single frame (a photo, a one-frame 3D pose) measures the body as well as it can: from the data, not
+    from the age tables alone; where the session cannot show its own noise, typical proportions share the say."""
+    truth = BodyCalibration.for_age(6).scaled(1.15)
+    session = supine_motion(truth, n_frames=n_frames)
+    c = calibrate(session, 6)
+    for name in ("upper_arm", "forearm", "thigh", "shank", "trunk_length", "hip_width", "shoulder_width"):
+        assert c.sources[name] == "data", name
+        assert getattr(c, name) == pytest.approx(getattr(truth, name), rel=0.02), name
+        assert c.uncertainty[name] > 0 if n_frames == 1 else c.uncertainty[name] == pytest.approx(0, abs=1e-6)
+        # one frame: the data's assumed 5% noise (halved by two sides) against 6% between bodies
+        assert (0.4 < c.data_weight[name] < 0.7) if n_frames == 1 else c.data_weight[name] == pytest.approx(1.0)
+    assert c.size_factor == pytest.approx(1.15, rel=0.03)
+    assert c.sources["head_radius"] == "age-scaled"
+
+
+def test_a_noisy_single_frame_is_pulled_towards_typical_proportions():
+    """One bone 20% off in a single frame: the calibration moves part of the way, by the two uncertainties;
+    the same bone as long in 30 frames that agree is taken as measured."""
+    typical = BodyCalibration.for_age(6)
+    long_forearm = typical.to_dict() | {"forearm": 1.2 * typical.forearm}
+    body = BodyCalibration.from_dict(long_forearm)
+    single, steady = calibrate(supine_motion(body, n_frames=1), 6), calibrate(supine_motion(body, n_frames=30), 6)
+    assert typical.forearm < single.forearm < 1.2 * typical.forearm
+    assert single.forearm == pytest.approx(typical.forearm * (1 + 0.2 * single.data_weight["forearm"]), rel=0.01)
+    assert steady.forearm == pytest.approx(1.2 * typical.forearm, rel=0.005)
+
+
+def test_uncertainty_shrinks_with_frames_and_grows_with_noise():
+    truth = BodyCalibration.for_age(12)
+    rng = np.random.default_rng(2)
+
+    def calibrated(n_frames: int, noise_m: float) -> BodyCalibration:
+        session = supine_motion(truth, n_frames=n_frames)
+        session.positions += rng.normal(scale=noise_m, size=session.positions.shape)
+        return calibrate(session, 12)
+
+    short, long, noisy = calibrated(20, 0.002), calibrated(320, 0.002), calibrated(320, 0.008)
+    assert long.uncertainty["forearm"] < short.uncertainty["forearm"] / 2  # ≈ 1/√16
+    assert noisy.uncertainty["forearm"] > 2 * long.uncertainty["forearm"]
+    assert long.bone_frames["RElbow-RWrist"] == 320
+    assert long.bone_spread["RElbow-RWrist"] == pytest.approx(0.002 * np.sqrt(2), rel=0.3)
 
 
 def test_adult_sized_data_gets_adult_sized_widths():

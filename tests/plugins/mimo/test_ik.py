@@ -123,3 +123,22 @@ def test_joint_limits_hold(ik):
     angles = out["hinges"][0]
     lo, hi = ik.m.jnt_range[ik.hinge_ids].T
     assert ((angles >= lo - 1e-9) & (angles <= hi + 1e-9)).all()
+
+
+def test_a_cold_start_finds_a_supine_infant_from_one_frame():
+    """The first frame of a session (or a one-frame session) has no previous pose: three cold starts (see
+    `_cold_start`) find a supine infant with flexed limbs from a single frame, in every one of 20 poses. The
+    rest pose placed by all keypoints alone left one of these 80 mm off."""
+    from egosim.calibration import BodyCalibration
+    from egosim_mimo.model import build_model
+    from egosim_mimo.synthetic import clean_motion
+
+    keypoints, _, cal = clean_motion(seed=0, n_frames=300)
+    body = build_model(BodyCalibration.from_dict(cal.to_dict()))
+    cold = KeypointIK(body.compile(), body)
+    valid = np.ones(keypoints.shape[:2], dtype=bool)
+    errors = []
+    for t in range(0, 300, 15):  # each frame on its own, from a cold start
+        out = solve_sequence(cold, keypoints[t : t + 1], valid[t : t + 1])
+        errors.append(np.linalg.norm(out["sites"][0] - keypoints[t], axis=-1).mean())
+    assert max(errors) < 1e-3, np.round(np.array(errors) * 1000, 1)
