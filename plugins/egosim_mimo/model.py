@@ -91,6 +91,22 @@ TOUCH_SPACING = {
 }  # fmt: skip
 
 
+def face_sites(
+    face: dict[str, float], ears: tuple[float, float], default_nose: tuple[float, float]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(x, z) in the head frame of the nose and of the eyes for a face template: measured from the midpoint of
+    the ears (`ears`, x and z), forward along the direction to MIMo's own nose, so the head keeps its
+    orientation and only the landmarks' layout becomes this person's."""
+    ex, ez = ears
+    fx, fz = default_nose[0] - ex, default_nose[1] - ez
+    norm = math.hypot(fx, fz)
+    fx, fz = fx / norm, fz / norm
+    ux, uz = -fz, fx  # up: forward × left
+    nose = (ex + face["nose_forward"] * fx, ez + face["nose_forward"] * fz)
+    eyes = (ex + face["eye_forward"] * fx + face["eye_up"] * ux, ez + face["eye_forward"] * fz + face["eye_up"] * uz)
+    return nose, eyes
+
+
 def build_model(
     cal: BodyCalibration,
     *,
@@ -126,10 +142,9 @@ def build_model(
     z_shoulders = L - z_chest
     z_neck_site = z_shoulders + neck_lift
 
-    # Head: solve the neck-joint height h (above the Neck site) for |Nose - Neck| = neck_to_nose.
+    # Head: MIMo's face on a head of the calibration's radius, or this person's face template (egosim.face).
     nose_x = min(0.932 * r_head, 0.95 * cal.neck_to_nose)
     nose_z = 0.592 * r_head
-    h = math.sqrt(max(cal.neck_to_nose**2 - nose_x**2, 0.0)) - nose_z
     head_centre = (0.136 * r_head, 0.0, r_head)
     eye_r = 0.153 * r_head
     eye_y = cal.eye_distance / 2
@@ -138,6 +153,11 @@ def build_model(
         max((0.886 * r_head) ** 2 - eye_y**2 - (0.083 * r_head) ** 2, (0.3 * r_head) ** 2)
     )
     ear = (head_centre[0] - 0.126 * r_head, cal.ear_distance / 2, 0.782 * r_head)
+    if cal.face:
+        (nose_x, nose_z), (eye_x, eye_z) = face_sites(cal.face, (ear[0], ear[2]), (nose_x, nose_z))
+        nose_x = min(nose_x, 0.95 * cal.neck_to_nose)
+    # the neck-joint height h (above the Neck site) for |Nose - Neck| = neck_to_nose
+    h = math.sqrt(max(cal.neck_to_nose**2 - nose_x**2, 0.0)) - nose_z
 
     # Foot: heel and toe sites from heel_height and foot_length.
     hh, fl, fw = cal.heel_height, cal.foot_length, cal.foot_width

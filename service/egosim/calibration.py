@@ -20,7 +20,9 @@ import numpy as np
 
 from egosim import anthropometry as anthro
 from egosim.errors import InputError
+from egosim.face import measure_face
 from egosim.session import Session
+from egosim.stats import weighted_median
 
 #: Fewest frames in which both ends of a bone must be seen for its length to count as measured (a session
 #: shorter than twice this needs half its frames: a single frame is enough for a one-frame session).
@@ -89,6 +91,9 @@ class BodyCalibration:
     #: per bone "A-B": frames used (outliers left out) and the frame-to-frame robust standard deviation (m)
     bone_frames: dict[str, int] = field(default_factory=dict)
     bone_spread: dict[str, float] = field(default_factory=dict)
+    #: this person's face template (m, `egosim.face`): nose and eyes relative to the ears; {} when the data
+    #: does not show all five face landmarks together
+    face: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -108,7 +113,7 @@ class BodyCalibration:
         for key, value in data.items():
             if isinstance(value, float) and key not in ("age_months", "size_factor"):
                 data[key] = value * factor
-        for key in ("bones", "bone_spread", "uncertainty"):
+        for key in ("bones", "bone_spread", "uncertainty", "face"):
             data[key] = {k: v * factor for k, v in data[key].items()}
         data["size_factor"] = self.size_factor * factor
         return BodyCalibration.from_dict(data)
@@ -150,18 +155,6 @@ class BoneMeasurement:
     spread: float  # m, robust standard deviation of the length over those frames (0 from one frame)
 
 
-def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
-    """The value at which half of the total weight lies on either side (interpolated at an exact half)."""
-    order = np.argsort(values)
-    v, w = values[order], weights[order]
-    cum = np.cumsum(w)
-    half = cum[-1] / 2
-    i = int(np.searchsorted(cum, half))
-    if np.isclose(cum[i], half) and i + 1 < len(v):
-        return float((v[i] + v[i + 1]) / 2)
-    return float(v[i])
-
-
 def measure_bone(lengths: np.ndarray, weights: np.ndarray) -> BoneMeasurement:
     """Robust length of one bone from its per-frame lengths and weights (detector confidences)."""
     median = float(np.median(lengths))
@@ -173,10 +166,15 @@ def measure_bone(lengths: np.ndarray, weights: np.ndarray) -> BoneMeasurement:
     return BoneMeasurement(length, int(keep.sum()), spread)
 
 
+def frames_needed(n_frames: int) -> int:
+    """Frames that must show a measurement for it to count (MIN_FRAMES_PER_BONE, fewer in a short session)."""
+    return min(MIN_FRAMES_PER_BONE, max(1, n_frames // 2))
+
+
 def bone_measurements(session: Session, min_confidence: float = 0.0) -> dict[str, BoneMeasurement]:
     """Robust length of every canonical bone pair in `MEASURED_BY` seen in enough frames."""
     valid = session.valid(min_confidence)
-    needed = min(MIN_FRAMES_PER_BONE, max(1, session.n_frames // 2))
+    needed = frames_needed(session.n_frames)
     out: dict[str, BoneMeasurement] = {}
     pairs = {pair for pairs in MEASURED_BY.values() for pair in pairs}
     for a, b in sorted(pairs):
@@ -203,6 +201,17 @@ def calibrate(session: Session, age_months: float | None = None, min_confidence:
     )
     calibration.bone_frames = {k: m.frames for k, m in measured.items()}
     calibration.bone_spread = {k: m.spread for k, m in measured.items()}
+    face, frames = measure_face(
+        session.positions,
+        session.confidence,
+        session.valid(min_confidence),
+        session.names,
+        frames_needed(session.n_frames),
+    )
+    if face:
+        calibration.face = face
+        calibration.sources["face"] = "data"
+        calibration.bone_frames["face"] = frames
     return calibration
 
 

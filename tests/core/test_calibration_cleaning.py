@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
 from egosim import anthropometry
-from egosim.calibration import BodyCalibration, calibrate, measure_bone, weighted_median
+from egosim.calibration import BodyCalibration, calibrate, measure_bone
 from egosim.cleaning import CleaningOptions, clean, fill_gaps, lowpass
 from egosim.errors import InputError
 from egosim.keypoints import INDEX
+from egosim.stats import weighted_median
 from egosim.testing.motions import supine_motion
 
 

@@ -124,3 +124,40 @@ def test_runtime_measures_the_trackers_neck():
     mujoco.mj_kinematics(flat, data)
     frame = np.array([data.site(f"kp:{n}").xpos for n in BODY_25])
     assert neck_above_shoulders(np.tile(frame, (10, 1, 1)), np.ones((10, 25), bool), cal.trunk_length) == 0.0
+
+
+def test_a_measured_face_is_the_models_face_and_comes_back_from_its_keypoints():
+    """The face template measured from a person's keypoints (egosim.face) puts MIMo's nose and eyes where that
+    person's are, relative to the ears, in every pose, and the rest pose still meets |Nose − Neck|; calibrating keypoints of that
+    model recovers the template."""
+    from egosim.calibration import calibrate
+    from egosim.face import FACE_FIELDS, face_coordinates
+    from egosim.session import Session
+    from egosim_mimo.ik import KeypointIK
+
+    typical = BodyCalibration.for_age(12)
+    face = {"nose_forward": 0.064, "eye_forward": 0.052, "eye_up": 0.03}  # a flatter face than MIMo's
+    cal = BodyCalibration.from_dict({**typical.to_dict(), "face": face})
+    body = build_model(cal)
+    ik = KeypointIK(body.compile(), body)
+    rest = ik.sites()
+    names = list(BODY_25)
+    assert np.linalg.norm(rest[names.index("Nose")] - rest[names.index("Neck")]) == pytest.approx(cal.neck_to_nose)
+    rng = np.random.default_rng(4)
+    frames = []
+    for _ in range(12):
+        mid, half = (ik.lower + ik.upper) / 2, (ik.upper - ik.lower) / 2
+        ik.q = mid + 0.3 * half * rng.uniform(-1, 1, len(mid))
+        ik.root_quat = rng.normal(size=4) / np.linalg.norm(rng.normal(size=4))
+        frames.append(ik.sites().copy())
+    points = np.array(frames)
+    at = {n: points[:, names.index(n)] for n in ("Nose", "REye", "LEye", "REar", "LEar")}
+    measured = face_coordinates(at["Nose"], at["REye"], at["LEye"], at["REar"], at["LEar"])
+    for name, values in zip(FACE_FIELDS, measured):
+        np.testing.assert_allclose(values, face[name], atol=1e-9, err_msg=name)
+
+    session = Session(positions=points, confidence=np.ones(points.shape[:2]), fps=30.0)
+    recovered = calibrate(session, 12)
+    assert recovered.sources["face"] == "data"
+    for name in FACE_FIELDS:
+        assert recovered.face[name] == pytest.approx(face[name], abs=1e-6), name
