@@ -21,6 +21,7 @@ from egosim.testing.real_data import CAPTURES, bone_length_sd_mm
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "benchmarks" / "real-data.md"
+FINDINGS = "## What this shows"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,8 +62,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.frames} frames of each, default options, proprioception only, age 24 months (the bodies are "
         "resized to the data). Errors are against the input: position MAE mm / orientation MAE °, with the worst "
         "keypoint (mm); pyCub's positions are scaled by the hip-to-neck ratio (CONTRACT §4). "
-        "`bone SD` is the median over bones of each bone's length standard deviation over frames: near 0 for a "
-        "motion-capture skeleton, centimetres for markerless triangulation, whose error no rigid body can follow.",
+        "`bone SD` is the median over bones of each bone's robust standard deviation (1.4826 · MAD) of its length "
+        "over frames, as the calibration measures it: near 0 for a motion-capture skeleton, centimetres for "
+        "markerless triangulation, whose error no rigid body can follow.",
         "",
         "| capture | what | frames | keypoints | bone SD mm | " + " | ".join(embodiments) + " |",
         "|---|---|---|---|---|" + "---|" * len(embodiments),
@@ -70,7 +72,10 @@ def main(argv: list[str] | None = None) -> int:
         "",
         *notes,
     ]
-    args.out.write_text("\n".join(lines).rstrip() + "\n")
+    # the hand-written reading of the numbers (from FINDINGS on) is kept across runs
+    kept = args.out.read_text().partition(FINDINGS)[2] if args.out.exists() else ""
+    text = "\n".join(lines).rstrip() + "\n"
+    args.out.write_text(text + (f"\n{FINDINGS}{kept}" if kept else ""))
     print(args.out)
     return 0
 

@@ -5,9 +5,9 @@ median over the frames where both ends are seen, after rejecting outlying frames
 standard deviations): robust to glitches and dropped keypoints, and usable from a single frame. What keypoints
 cannot determine (limb radii, hand and foot breadths, head size) comes from infant anthropometry at the given
 age (`egosim.anthropometry`), scaled by how much this body's measured lengths differ from the age-typical ones,
-so adult-sized data gets adult-sized widths. A measured length is combined with the typical one by their
-uncertainties (`calibrate_from_bones`): `uncertainty` says how well each value is determined, `data_weight`
-how much of it is the data's.
+so adult-sized data gets adult-sized widths. `uncertainty` says how well each measured value is determined.
+A measured length is used as measured, even from one frame: pulling it towards age-typical proportions helped
+on our synthetic sample (made from those proportions) and cost 2–8× the error on real captures.
 """
 
 from __future__ import annotations
@@ -33,9 +33,6 @@ OUTLIER_MADS = 4.0
 #: Frame-to-frame variation of a bone's measured length assumed where a session is too short (< 3 frames) to
 #: show its own: 5% of the length, typical of markerless keypoints (our estimate).
 SHORT_SESSION_BONE_CV = 0.05
-#: Spread of a segment's length between bodies of the same overall size, as a fraction of the age-typical
-#: value scaled to this body (our estimate).
-PROPORTION_CV = 0.06
 
 #: Calibration field -> the bones (both sides where paired) whose median length measures it.
 MEASURED_BY: dict[str, tuple[tuple[str, str], ...]] = {
@@ -86,9 +83,8 @@ class BodyCalibration:
     bones: dict[str, float] = field(default_factory=dict)
     #: per measured field: standard deviation of its value (m), from the spread of its bones over frames
     uncertainty: dict[str, float] = field(default_factory=dict)
-    #: per measured field: how much of its value is the data's (1) rather than typical proportions' (0)
-    data_weight: dict[str, float] = field(default_factory=dict)
-    #: per bone "A-B": frames used (outliers left out) and the frame-to-frame robust standard deviation (m)
+    #: per bone "A-B": frames used (outliers left out; "face": frames of the face template) and the
+    #: frame-to-frame robust standard deviation (m)
     bone_frames: dict[str, int] = field(default_factory=dict)
     bone_spread: dict[str, float] = field(default_factory=dict)
     #: this person's face template (m, `egosim.face`): nose and eyes relative to the ears; {} when the data
@@ -161,7 +157,7 @@ def measure_bone(lengths: np.ndarray, weights: np.ndarray) -> BoneMeasurement:
     mad_sd = 1.4826 * float(np.median(np.abs(lengths - median)))
     keep = np.abs(lengths - median) <= OUTLIER_MADS * mad_sd if mad_sd > 0 else np.ones(len(lengths), dtype=bool)
     kept, w = lengths[keep], weights[keep]
-    length = weighted_median(kept, w) if w.sum() > 0 else float(np.median(kept))
+    length = weighted_median(kept, w)
     spread = 1.4826 * float(np.median(np.abs(kept - np.median(kept)))) if len(kept) > 2 else 0.0
     return BoneMeasurement(length, int(keep.sum()), spread)
 
@@ -225,10 +221,8 @@ def _standard_error(m: BoneMeasurement) -> float:
 def calibrate_from_bones(
     bones: dict[str, float], age_months: float | None, errors: dict[str, float] | None = None
 ) -> BodyCalibration:
-    """A calibration from measured bone lengths (m, keyed "A-B"). With `errors` (each bone's standard error,
-    m), each measured value is combined with its age-typical value scaled to this body (the prior, PROPORTION_CV
-    of it as standard deviation) by their inverse variances: a long session is its own measurement, a single
-    noisy frame is pulled part of the way towards typical proportions. `data_weight` says how far."""
+    """A calibration from measured bone lengths (m, keyed "A-B"); `errors` (each bone's standard error, m) give
+    each measured value's `uncertainty`."""
     age = anthro.DEFAULT_AGE_MONTHS if age_months is None else float(age_months)
     if not (anthro.MIN_AGE <= age <= anthro.MAX_AGE):
         raise InputError(f"age {age:g} months is outside 0–24; pass --age-months between 0 and 24")
@@ -236,7 +230,6 @@ def calibrate_from_bones(
     values: dict[str, float] = {}
     sources: dict[str, str] = {}
     uncertainty: dict[str, float] = {}
-    data_weight: dict[str, float] = {}
     for name, pairs in MEASURED_BY.items():
         seen = [f"{a}-{b}" for a, b in pairs if f"{a}-{b}" in bones]
         if seen:
@@ -250,18 +243,11 @@ def calibrate_from_bones(
         if name not in values:
             values[name] = default * size_factor
             sources[name] = "age-scaled" if ratios else "age"
-        elif name in uncertainty:
-            prior, prior_sd = default * size_factor, PROPORTION_CV * default * size_factor
-            weight = prior_sd**2 / (prior_sd**2 + uncertainty[name] ** 2)
-            values[name] = weight * values[name] + (1 - weight) * prior
-            uncertainty[name] = math.sqrt(weight) * uncertainty[name]  # the combined standard deviation
-            data_weight[name] = weight
     return BodyCalibration(
         age_months=age,
         size_factor=size_factor,
         sources=sources,
         bones=dict(bones),
         uncertainty=uncertainty,
-        data_weight=data_weight,
         **values,
     )

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 from egosim import anthropometry
-from egosim.calibration import BodyCalibration, calibrate, measure_bone
+from egosim.calibration import SHORT_SESSION_BONE_CV, BodyCalibration, calibrate, measure_bone
 from egosim.cleaning import CleaningOptions, clean, fill_gaps, lowpass
 from egosim.errors import InputError
 from egosim.keypoints import INDEX
@@ -56,7 +56,7 @@ def test_bone_measurement_leaves_out_outlying_frames_and_states_its_spread():
 @pytest.mark.parametrize("n_frames", [1, 3])
 def test_a_short_session_is_calibrated_from_its_own_bones(n_frames):
     """A single frame (a photo, a one-frame 3D pose) measures the body as well as it can: from the data, not
-    from the age tables alone; where the session cannot show its own noise, typical proportions share the say."""
+    from the age tables; where the session cannot show its own noise, the uncertainty assumes some."""
     truth = BodyCalibration.for_age(6).scaled(1.15)
     session = supine_motion(truth, n_frames=n_frames)
     c = calibrate(session, 6)
@@ -64,22 +64,20 @@ def test_a_short_session_is_calibrated_from_its_own_bones(n_frames):
         assert c.sources[name] == "data", name
         assert getattr(c, name) == pytest.approx(getattr(truth, name), rel=0.02), name
         assert c.uncertainty[name] > 0 if n_frames == 1 else c.uncertainty[name] == pytest.approx(0, abs=1e-6)
-        # one frame: the data's assumed 5% noise (halved by two sides) against 6% between bodies
-        assert (0.4 < c.data_weight[name] < 0.7) if n_frames == 1 else c.data_weight[name] == pytest.approx(1.0)
     assert c.size_factor == pytest.approx(1.15, rel=0.03)
     assert c.sources["head_radius"] == "age-scaled"
 
 
-def test_a_noisy_single_frame_is_pulled_towards_typical_proportions():
-    """One bone 20% off in a single frame: the calibration moves part of the way, by the two uncertainties;
-    the same bone as long in 30 frames that agree is taken as measured."""
+def test_a_single_frame_with_an_unusual_bone_is_taken_as_measured():
+    """One bone 20% longer than typical in a single frame is that long in the calibration (pulling it towards
+    typical proportions helped on the synthetic sample and cost 2–8× the error on real captures), with the
+    uncertainty of a frame whose noise it cannot see: SHORT_SESSION_BONE_CV of it, both sides averaged."""
     typical = BodyCalibration.for_age(6)
-    long_forearm = typical.to_dict() | {"forearm": 1.2 * typical.forearm}
-    body = BodyCalibration.from_dict(long_forearm)
-    single, steady = calibrate(supine_motion(body, n_frames=1), 6), calibrate(supine_motion(body, n_frames=30), 6)
-    assert typical.forearm < single.forearm < 1.2 * typical.forearm
-    assert single.forearm == pytest.approx(typical.forearm * (1 + 0.2 * single.data_weight["forearm"]), rel=0.01)
-    assert steady.forearm == pytest.approx(1.2 * typical.forearm, rel=0.005)
+    body = BodyCalibration.from_dict(typical.to_dict() | {"forearm": 1.2 * typical.forearm})
+    single = calibrate(supine_motion(body, n_frames=1), 6)
+    assert single.forearm == pytest.approx(1.2 * typical.forearm, rel=0.005)
+    expected = 1.2533 * SHORT_SESSION_BONE_CV * single.forearm / np.sqrt(2)
+    assert single.uncertainty["forearm"] == pytest.approx(expected, rel=0.01)
 
 
 def test_uncertainty_shrinks_with_frames_and_grows_with_noise():

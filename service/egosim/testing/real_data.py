@@ -66,16 +66,9 @@ CAPTURES = (
 
 
 def bone_length_sd_mm(session: Session) -> float:
-    """Median over the canonical bones (egosim.calibration.MEASURED_BY) of each bone's length SD over frames."""
-    from egosim.calibration import MEASURED_BY
+    """Median over the canonical bones of each bone's frame-to-frame robust standard deviation (mm), as the
+    calibration measures it (`egosim.calibration.bone_measurements`)."""
+    from egosim.calibration import bone_measurements
 
-    valid = session.valid()
-    sds = []
-    for pairs in MEASURED_BY.values():
-        for a, b in pairs:
-            if a in session.names and b in session.names:
-                ia, ib = session.index(a), session.index(b)
-                ok = valid[:, ia] & valid[:, ib]
-                if ok.sum() >= 3:
-                    sds.append(np.std(np.linalg.norm(session.positions[ok, ia] - session.positions[ok, ib], axis=-1)))
-    return float(np.median(sds)) * 1000 if sds else float("nan")
+    spreads = [m.spread for m in bone_measurements(session).values()]
+    return float(np.median(spreads)) * 1000 if spreads else float("nan")

@@ -9,8 +9,8 @@ import pytest
 from egosim.pipeline import run_retarget
 from egosim.testing.real_data import CAPTURES
 
-#: capture -> (position MAE bound mm, orientation MAE bound °), measured 4.2/0.91, 7.9/1.00, 10.4/0.66, 14.3/1.28,
-#: 23.5/1.78 (first 300 frames, defaults)
+#: capture -> (position MAE bound mm, orientation MAE bound °), measured 4.2/0.91, 7.9/1.01, 10.5/0.68, 14.3/1.28,
+#: 23.4/1.77 (first 300 frames, defaults)
 BOUNDS = {
     "bvh-mocapbank": (5.5, 1.2),
     "bvh-meredith-walk": (10.0, 1.3),
@@ -32,3 +32,32 @@ def test_mimo_fits_real_captures_as_measured(name, tmp_path):
     position, orientation = BOUNDS[name]
     assert report["mae_position_mm"] < position, report["per_keypoint_mae_mm"]
     assert report["mae_orientation_deg"] < orientation
+
+
+#: capture -> worst single-frame MAE bound (mm); measured over these 12 frames: worst 8.2 and 9.1 mm (medians
+#: 6.6 and 7.7). Calibrating a single frame from the age tables gave 184–280 mm, pulling its bones towards
+#: typical proportions 15.9–31.5 mm.
+SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 11.0, "c3d-qualisys": 12.0}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SINGLE_FRAME_BOUNDS))
+def test_mimo_fits_single_real_frames_calibrated_from_themselves(name):
+    """A one-frame session (a photo, one 3D pose) is calibrated from that frame and fitted from a cold start."""
+    import numpy as np
+    from egosim.calibration import calibrate
+    from egosim.plugin import Motion
+    from egosim_mimo.runtime import MimoEmbodiment
+
+    capture = BY_NAME[name]
+    if not capture.available():
+        pytest.skip(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
+    session = capture.load()
+    errors = []
+    for t in np.linspace(0, min(session.n_frames, 300) - 1, 12).astype(int):
+        frame = session.slice(int(t), int(t) + 1)
+        motion = Motion(frame.positions, frame.confidence, frame.timestamps, frame.fps, tuple(frame.names))
+        fitted = MimoEmbodiment(calibrate(frame, 24.0), {}).retarget(motion).keypoints[0]
+        ok = frame.valid()[0]
+        errors.append(np.linalg.norm(fitted[ok] - frame.positions[0, ok], axis=-1).mean() * 1000)
+    assert max(errors) < SINGLE_FRAME_BOUNDS[name], np.round(errors, 1)
