@@ -100,7 +100,7 @@ class ContactResolver:
         self._body_geoms = m.geom_bodyid > 0
         self._cylinders = self._body_geoms & (m.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER)
         # the trunk rests on the floor (its height comes with the root): only the limbs' and head's floor
-        # contacts are resolved (the neck can only roll the head sphere, so those may stall: see STALL_M)
+        # contacts are resolved (the neck can only roll the head sphere: those may stay within their slack)
         self._resting = np.zeros(m.nbody, dtype=bool)
         for b in range(1, m.nbody):
             self._resting[b] = m.body(b).name in FLOOR_RESTING_BODIES

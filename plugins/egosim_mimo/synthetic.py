@@ -132,8 +132,8 @@ LIMB_BODIES = {"leg": ("upper_leg", "lower_leg", "foot", "toes"), "arm": ("upper
 FLOOR_SLACK_M = 0.003
 MOTION_BAND_HZ = 2.0
 #: How closely the clean motion is reproduced from its seed on any CPU (every keypoint, every frame, m). The
-#: worst difference seen is 7 nm (numpy without AVX2 and OpenBLAS's oldest kernels, against the defaults on an
-#: AMD EPYC) and 35 nm with 1e-10 rad of noise added to every raw joint angle.
+#: worst difference seen on the bundled sample is 18 nm (numpy without AVX2, OpenBLAS's SSE3 kernels, or both,
+#: against the defaults on an AMD EPYC) and 3 nm with 1e-10 rad of noise added to every raw joint angle.
 REPRODUCIBLE_M = 1e-6
 
 

@@ -60,5 +60,4 @@ def measure_face(positions: np.ndarray, confidence: np.ndarray, valid: np.ndarra
     good = np.isfinite(np.stack(coords)).all(axis=0)
     if good.sum() < needed:
         return {}, 0
-    w = weights[good] if weights[good].sum() > 0 else np.ones(int(good.sum()))
-    return {name: weighted_median(c[good], w) for name, c in zip(FACE_FIELDS, coords)}, int(good.sum())
+    return {name: weighted_median(c[good], weights[good]) for name, c in zip(FACE_FIELDS, coords)}, int(good.sum())

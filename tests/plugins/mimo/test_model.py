@@ -128,8 +128,8 @@ def test_runtime_measures_the_trackers_neck():
 
 def test_a_measured_face_is_the_models_face_and_comes_back_from_its_keypoints():
     """The face template measured from a person's keypoints (egosim.face) puts MIMo's nose and eyes where that
-    person's are, relative to the ears, in every pose, and the rest pose still meets |Nose − Neck|; calibrating keypoints of that
-    model recovers the template."""
+    person's are, relative to the ears, in every pose, and the rest pose still meets |Nose − Neck|; calibrating
+    keypoints of that model recovers the template."""
     from egosim.calibration import calibrate
     from egosim.face import FACE_FIELDS, face_coordinates
     from egosim.session import Session
