@@ -18,10 +18,13 @@ MANIFEST = Manifest(
     requires=("mujoco", "numpy", "scipy"),
     default_options={
         # IK
-        "smoothing_hz": 3.0,  # zero-phase low-pass of the joint trajectory after IK (0 = off)
+        # zero-phase low-pass of the joint trajectory after IK: a cutoff in Hz, 0 = off, or "auto": where the
+        # motion's spectral density falls to the noise's (egosim.spectrum; near Nyquist for motion capture)
+        "smoothing_hz": "auto",
         # confidence-weighted penalised least-squares smoothing of the keypoint targets before IK: cutoff (gain
-        # 1/2) where the detector is fully confident; less confident stretches are smoothed more (0 = off)
-        "target_smoothing_hz": 5.0,
+        # 1/2) where the detector is fully confident; less confident stretches are smoothed more (0 = off;
+        # "auto" as above)
+        "target_smoothing_hz": "auto",
         "confidence_weighting": True,  # weight each keypoint's IK pull by its detector confidence
         "resolve_contacts": False,  # physically consistent mode: push overlapping body parts apart after IK
         "max_iterations": 30,

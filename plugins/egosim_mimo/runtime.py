@@ -12,6 +12,7 @@ from egosim.calibration import BodyCalibration  # noqa: E402
 from egosim.errors import InputError  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+from egosim.spectrum import NoiseEstimate, noise_cutoff_hz  # noqa: E402
 from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
 import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
@@ -29,6 +30,8 @@ FLAG_RESIDUAL_MM = 15.0
 FLAG_LIMIT_JOINTS = 6
 #: A Neck keypoint closer than this (m) to the shoulder midpoint is taken to be that midpoint.
 NECK_TOLERANCE_M = 0.003
+#: Smoothing option value: the cutoff where this session's motion falls to its noise (egosim.spectrum).
+AUTO = "auto"
 
 
 def check_options(options: Mapping[str, Any]) -> None:
@@ -39,8 +42,9 @@ def check_options(options: Mapping[str, Any]) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
             raise InputError(f"option {key}={value!r} for embodiment 'mimo' must be a number in [{lo:g}, {hi:g}]")
 
-    number("smoothing_hz", 0, 1000)
-    number("target_smoothing_hz", 0, 1000)
+    for key in ("smoothing_hz", "target_smoothing_hz"):
+        if options[key] != AUTO:
+            number(key, 0, 1000)
     number("max_iterations", 1, 10_000)
     number("tolerance_mm", 1e-6, 100)
     number("posture_weight", 0, 1)
@@ -57,6 +61,13 @@ def check_options(options: Mapping[str, Any]) -> None:
             raise InputError(f"option {key}={options[key]!r} for embodiment 'mimo' must be true or false")
     if options["floor_height"] is not None:
         number("floor_height", -1000, 1000)
+
+
+def _cutoff(option: Any, noise: NoiseEstimate) -> float:
+    """A smoothing option's cutoff in Hz (0 = off): the number given, or for "auto" the session's own."""
+    if option == AUTO:
+        return noise.cutoff_hz or 0.0
+    return float(option)
 
 
 def _lowpass(x: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
@@ -139,13 +150,15 @@ class MimoEmbodiment(Embodiment):
         # detector confidence scales each keypoint's weight in the target smoother and its pull in the IK: an
         # uncertain detection is usually a worse one
         power = CONFIDENCE_POWER if o["confidence_weighting"] else 0.0
-        targets = smooth_targets(positions, valid, confidence, fps, float(o["target_smoothing_hz"]), power)
+        noise = noise_cutoff_hz(positions, valid, fps)
+        target_hz, joint_hz = (_cutoff(o[key], noise) for key in ("target_smoothing_hz", "smoothing_hz"))
+        targets = smooth_targets(positions, valid, confidence, fps, target_hz, power)
         ik = self._ik()
         started = time.perf_counter()
         weights = np.where(valid, confidence, 0.0) if o["confidence_weighting"] else None
         out = solve_sequence(ik, targets, valid, progress=progress, weights=weights)
         ik_seconds = time.perf_counter() - started
-        hinges, roots = smooth_trajectory(out["hinges"], out["roots"], fps, float(o["smoothing_hz"]))
+        hinges, roots = smooth_trajectory(out["hinges"], out["roots"], fps, joint_hz)
         lower, upper = self.model.jnt_range[ik.hinge_ids].T
         hinges = np.clip(hinges, lower, upper)
         sites = np.empty_like(out["sites"])
@@ -198,8 +211,13 @@ class MimoEmbodiment(Embodiment):
                 "converged_fraction": round(float(out["converged"].mean()), 4),
                 "fit_rms_mm_before_smoothing": round(float(np.sqrt(np.nanmean(out["residual"] ** 2)) * 1000), 4),
                 "fit_mean_mm": round(float(fit.mean()), 4) if fit.size else None,
-                "smoothing_hz": float(o["smoothing_hz"]),
-                "target_smoothing_hz": float(o["target_smoothing_hz"]),
+                "smoothing_hz": round(joint_hz, 3),
+                "target_smoothing_hz": round(target_hz, 3),
+            },
+            "noise": {
+                "cutoff_hz": None if noise.cutoff_hz is None else round(noise.cutoff_hz, 3),
+                "noise_mm": round(noise.noise_mm, 4) if np.isfinite(noise.noise_mm) else None,
+                "keypoints": noise.keypoints,
             },
             "flagged_frames": int(flagged.sum()),
             **({"contacts": {k: round(v, 4) for k, v in contact.items()}} if resolver is not None else {}),
