@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from egosim.calibration import BodyCalibration
+from egosim.layout import fit_layout
 
 Vec = tuple[float, float, float]
 
@@ -73,6 +74,25 @@ class Layout:
 
 def _mir(v: Vec, side: str) -> Vec:
     return (v[0], -v[1], v[2]) if side == "l" else v
+
+
+def foot_layout(cal: BodyCalibration) -> dict[str, Vec]:
+    """The right foot's landmarks relative to the ankle (x forward, +y medial, z up): heel behind and below the
+    ankle at heel_height, toes at foot_length from the heel, all on the sole, then moved the least that meets
+    the distances this person's data shows (`cal.foot`, egosim.layout)."""
+    fl, fw, hh = cal.foot_length, cal.foot_width, cal.heel_height
+    heel_x, sole_z = -0.35 * hh, -0.94 * hh
+    toe_x = heel_x + math.sqrt(max(fl**2 - (0.2 * fw) ** 2, (0.5 * fl) ** 2))
+    default = {
+        "Ankle": (0.0, 0.0, 0.0),
+        "Heel": (heel_x, 0.0, sole_z),
+        "BigToe": (toe_x, 0.2 * fw, sole_z),
+        "SmallToe": (toe_x - 0.22 * fl, -0.35 * fw, sole_z),
+    }
+    if not cal.foot:
+        return default
+    fitted = fit_layout(default, {tuple(k.split("-")): d for k, d in cal.foot.items()}, fixed=("Ankle",))
+    return {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in fitted.items()}
 
 
 def build_layout(cal: BodyCalibration, total_mass: float, shoulder_drop: float = 0.0) -> Layout:
@@ -180,10 +200,12 @@ def build_layout(cal: BodyCalibration, total_mass: float, shoulder_drop: float =
         shank.geoms.append(Geom(s + "shank", "capsule", size=(0.85 * rsh,), fromto=(0, 0, -0.2 * rsh, 0, 0, -sh)))
         shank.sites[f"kp_{kp}Ankle"] = (0.0, 0.0, -sh)
         seg[shank.name] = shank
-        # foot landmarks: heel behind and below the ankle at distance heel_height; toes at foot_length from heel
+        # foot landmarks (foot_layout); the box spans them, its sole under the lowest
         fl, fw, hh = cal.foot_length, cal.foot_width, cal.heel_height
-        heel_x, sole_z = -0.35 * hh, -0.94 * hh
-        toe_x = heel_x + math.sqrt(max(fl**2 - (0.2 * fw) ** 2, (0.5 * fl) ** 2))
+        feet = foot_layout(cal)
+        heel_x = feet["Heel"][0]
+        toe_x = max(feet["BigToe"][0], feet["SmallToe"][0])
+        sole_z = min(feet[n][2] for n in ("Heel", "BigToe", "SmallToe"))
         foot = Segment(s + "foot", s + "shank", (0.0, 0.0, -sh), (fl, fw / 2, hh), group="foot", side=side)
         x0, x1 = heel_x - 0.03 * fl, toe_x + 0.02 * fl
         z0, z1 = sole_z - 0.1 * hh, sole_z + 0.75 * hh
@@ -192,9 +214,9 @@ def build_layout(cal: BodyCalibration, total_mass: float, shoulder_drop: float =
                 s + "foot", "box", pos=((x0 + x1) / 2, 0.0, (z0 + z1) / 2), size=((x1 - x0) / 2, fw / 2, (z1 - z0) / 2)
             )
         )
-        foot.sites[f"kp_{kp}Heel"] = (heel_x, 0.0, sole_z)
-        foot.sites[f"kp_{kp}BigToe"] = _mir((toe_x, 0.2 * fw, sole_z), side)
-        foot.sites[f"kp_{kp}SmallToe"] = _mir((toe_x - 0.22 * fl, -0.35 * fw, sole_z), side)
+        for name in ("Heel", "BigToe", "SmallToe"):
+            px, py, pz = _mir(feet[name], side)
+            foot.sites[f"kp_{kp}{name}"] = (px, py + 0.0, pz)  # + 0.0: no "-0" in the MJCF
         seg[foot.name] = foot
 
     # masses: volume × MIMo density group, rescaled to the requested total

@@ -9,7 +9,8 @@ lower_body → upper_body → chest, head on upper_body, arms on the chest, legs
 * MidHip is the root origin, hips at ±hip_width/2; Neck (midpoint of the shoulders) sits trunk_length above
   MidHip with the shoulders at ±shoulder_width/2;
 * the head joint height is solved so that |Nose − Neck| = neck_to_nose; eyes and ears are ±distance/2 in y;
-* heel and big toe are placed so that |Ankle − Heel| = heel_height and |Heel − BigToe| = foot_length.
+* heel and toes are placed so that |Ankle − Heel| = heel_height and |Heel − BigToe| = foot_length, and the
+  foot's other landmark distances the data shows (`foot_layout`).
 
 Widths and radii come from the calibration's age-typical values; trunk capsules keep MIMo's proportions.
 Densities are MIMo's three groups (≈1065 limbs/head/pelvis, ≈920 upper trunk/hands, ≈780–830 feet).
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from egosim.keypoints import BODY_25
+from egosim.layout import fit_layout
 
 from egosim_mimo import joints as J
 
@@ -107,6 +109,27 @@ def face_sites(
     return nose, eyes
 
 
+def foot_layout(cal: BodyCalibration) -> dict[str, tuple[float, float, float]]:
+    """The right foot's landmarks in its body frame (ankle at the origin, x forward, +y medial, z up): MIMo's
+    mitten foot (heel behind and below the ankle at heel_height, big toe at foot_length from the heel, both on
+    the sole), moved the least that meets the distances this person's data shows (`cal.foot`, egosim.layout)."""
+    hh, fl, fw = cal.heel_height, cal.foot_length, cal.foot_width
+    heel_x = 0.35 * hh
+    heel_z = math.sqrt(hh**2 - heel_x**2)
+    big_y = 0.25 * fw
+    default = {
+        "Ankle": (0.0, 0.0, 0.0),
+        "Heel": (-heel_x, 0.0, -heel_z),
+        "BigToe": (-heel_x + math.sqrt(fl**2 - big_y**2), big_y, -heel_z),
+        "SmallToe": (-heel_x + 0.85 * fl, -0.3 * fw, -heel_z),
+    }
+    if not cal.foot:
+        return default
+    measured = {tuple(pair.split("-")): d for pair, d in cal.foot.items()}
+    fitted = fit_layout(default, measured, fixed=("Ankle",))
+    return {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in fitted.items()}
+
+
 def build_model(
     cal: BodyCalibration,
     *,
@@ -159,12 +182,15 @@ def build_model(
     # the neck-joint height h (above the Neck site) for |Nose - Neck| = neck_to_nose
     h = math.sqrt(max(cal.neck_to_nose**2 - nose_x**2, 0.0)) - nose_z
 
-    # Foot: heel and toe sites from heel_height and foot_length.
-    hh, fl, fw = cal.heel_height, cal.foot_length, cal.foot_width
-    heel_x = 0.35 * hh
-    heel_z = math.sqrt(hh**2 - heel_x**2)  # ankle height above the sole
-    sole_t = min(0.6 * heel_z, 0.35 * fw)
-    ball_x = -heel_x + 0.7 * fl
+    # Foot: the landmarks' layout (foot_layout), the sole under the lowest of them, the ball 70% of the way
+    # from the heel to the big toe.
+    feet = foot_layout(cal)
+    heel, big = feet["Heel"], feet["BigToe"]
+    heel_x = -heel[0]
+    heel_z = -min(feet[n][2] for n in ("Heel", "BigToe", "SmallToe"))  # ankle height above the sole
+    sole_t = min(0.6 * heel_z, 0.35 * cal.foot_width)
+    toe_reach = math.dist(heel, big)
+    ball_x = -heel_x + 0.7 * toe_reach
     toes_origin = (ball_x, 0.0, -heel_z + sole_t / 2)
 
     x = _Xml()
@@ -250,7 +276,7 @@ def build_model(
     x.close("body")  # lower_body
 
     for side, sy in (("R", -1), ("L", 1)):
-        leg(x, cal, side, (0.0, sy * hw2, 0.0), heel_x, heel_z, sole_t, toes_origin)
+        leg(x, cal, side, (0.0, sy * hw2, 0.0), feet, heel_x, heel_z, sole_t, toes_origin, toe_reach)
     x.close("body")  # hip
     x.close("worldbody")
 
@@ -369,15 +395,23 @@ def leg(
     cal: BodyCalibration,
     side: str,
     pos: tuple[float, float, float],
+    feet: dict[str, tuple[float, float, float]],
     heel_x: float,
     heel_z: float,
     sole_t: float,
     toes_origin: tuple[float, float, float],
+    toe_reach: float,
 ) -> None:
-    """Thigh, shank, mitten foot (sole box) and toes, with heel and toe keypoint sites."""
+    """Thigh, shank, mitten foot (sole box) and toes, with heel and toe keypoint sites (`feet`: the right
+    foot's landmarks, mirrored for the left)."""
     p = "right_" if side == "R" else "left_"
     medial = 1.0 if side == "R" else -1.0  # +y is medial for the right foot
-    th, sh, fl, fw = cal.thigh, cal.shank, cal.foot_length, cal.foot_width
+
+    def mirrored(name: str) -> tuple[float, float, float]:
+        px, py, pz = feet[name]
+        return (px, medial * py + 0.0, pz)  # + 0.0: no "-0" in the MJCF
+
+    th, sh, fw = cal.thigh, cal.shank, cal.foot_width
     rt, rs = cal.thigh_radius, cal.shank_radius
     spec = _by_body(J.LEG)
     x.open(f'<body name="{p}upper_leg" pos="{f(*pos)}">')
@@ -405,18 +439,16 @@ def leg(
         f'<geom name="{p}sole" type="box" size="{f((ball_x + heel_x) / 2, fw / 2, sole_t / 2)}" '
         f'pos="{f((ball_x - heel_x) / 2, 0, -heel_z + sole_t / 2)}" density="{DENSITY["foot"]}" friction="2 0.005 0.0002"/>'
     )
-    x.add(f'<site name="kp:{side}Heel" pos="{f(-heel_x, 0, -heel_z)}"/>')
+    x.add(f'<site name="kp:{side}Heel" pos="{f(*mirrored("Heel"))}"/>')
     x.open(f'<body name="{p}toes" pos="{f(*toes_origin)}">')
     hinges(x, spec["toes"], side)
-    toe_len = -heel_x + fl - ball_x + 0.1 * fl
+    toe_len = -heel_x + 1.1 * toe_reach - ball_x
     x.add(
         f'<geom name="{p}toes" type="box" size="{f(toe_len / 2, fw / 2, 0.4 * sole_t)}" pos="{f(toe_len / 2, 0, -0.1 * sole_t)}" '
         f'density="{DENSITY["toes"]}" friction="2 0.005 0.0002"/>'
     )
-    big_y = medial * 0.25 * fw
-    big = (-heel_x + math.sqrt(fl**2 - big_y**2), big_y, -heel_z)
-    small = (-heel_x + 0.85 * fl, -medial * 0.3 * fw, -heel_z)
-    for name, pt in (("BigToe", big), ("SmallToe", small)):
+    for name in ("BigToe", "SmallToe"):
+        pt = mirrored(name)
         x.add(f'<site name="kp:{side}{name}" pos="{f(*(pt[i] - toes_origin[i] for i in range(3)))}"/>')
     x.close("body")
     x.close("body")

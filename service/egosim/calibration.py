@@ -50,6 +50,13 @@ MEASURED_BY: dict[str, tuple[tuple[str, str], ...]] = {
     "ear_distance": (("REar", "LEar"),),
 }
 
+#: Landmarks on each foot (one rigid part: the toes barely bend against it in these keypoints) and every pair
+#: of them, measured per side; `BodyCalibration.foot` holds their side-averaged distances.
+FOOT_LANDMARKS = ("Ankle", "Heel", "BigToe", "SmallToe")
+FOOT_PAIRS: tuple[tuple[str, str], ...] = tuple(
+    (a, b) for i, a in enumerate(FOOT_LANDMARKS) for b in FOOT_LANDMARKS[i + 1 :]
+)
+
 
 @dataclass
 class BodyCalibration:
@@ -90,6 +97,9 @@ class BodyCalibration:
     #: this person's face template (m, `egosim.face`): nose and eyes relative to the ears; {} when the data
     #: does not show all five face landmarks together
     face: dict[str, float] = field(default_factory=dict)
+    #: distances (m) between the foot's landmarks, keyed "Ankle-BigToe" etc. (FOOT_PAIRS), mean of the sides
+    #: measured; {} when the data shows none (embodiments lay their feet out with `egosim.layout`)
+    foot: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -109,7 +119,7 @@ class BodyCalibration:
         for key, value in data.items():
             if isinstance(value, float) and key not in ("age_months", "size_factor"):
                 data[key] = value * factor
-        for key in ("bones", "bone_spread", "uncertainty", "face"):
+        for key in ("bones", "bone_spread", "uncertainty", "face", "foot"):
             data[key] = {k: v * factor for k, v in data[key].items()}
         data["size_factor"] = self.size_factor * factor
         return BodyCalibration.from_dict(data)
@@ -173,6 +183,7 @@ def bone_measurements(session: Session, min_confidence: float = 0.0) -> dict[str
     needed = frames_needed(session.n_frames)
     out: dict[str, BoneMeasurement] = {}
     pairs = {pair for pairs in MEASURED_BY.values() for pair in pairs}
+    pairs |= {(side + a, side + b) for side in "RL" for a, b in FOOT_PAIRS}
     for a, b in sorted(pairs):
         if a not in session.names or b not in session.names:
             continue
@@ -211,6 +222,16 @@ def calibrate(session: Session, age_months: float | None = None, min_confidence:
     return calibration
 
 
+def foot_distances(bones: dict[str, float]) -> dict[str, float]:
+    """Side-averaged distances between foot landmarks, from the per-side bones measured ("RAnkle-RHeel" ...)."""
+    out = {}
+    for a, b in FOOT_PAIRS:
+        seen = [bones[f"{s}{a}-{s}{b}"] for s in "RL" if f"{s}{a}-{s}{b}" in bones]
+        if seen:
+            out[f"{a}-{b}"] = float(np.mean(seen))
+    return out
+
+
 def _standard_error(m: BoneMeasurement) -> float:
     """Standard error (m) of a bone's median length: ≈ 1.2533 σ/√n from its spread over frames, or from
     SHORT_SESSION_BONE_CV where too few frames show a spread."""
@@ -243,11 +264,15 @@ def calibrate_from_bones(
         if name not in values:
             values[name] = default * size_factor
             sources[name] = "age-scaled" if ratios else "age"
+    foot = foot_distances(bones)
+    if foot:
+        sources["foot"] = "data"
     return BodyCalibration(
         age_months=age,
         size_factor=size_factor,
         sources=sources,
         bones=dict(bones),
         uncertainty=uncertainty,
+        foot=foot,
         **values,
     )

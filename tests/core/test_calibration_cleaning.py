@@ -141,3 +141,24 @@ def test_clean_flags_a_tracking_jump():
     assert report.outliers >= 1 and 30 in report.outlier_frames
     # the bad sample was removed and the gap filled close to the true path
     assert np.linalg.norm(cleaned.positions[30, INDEX["LWrist"]] - session.positions[29, INDEX["LWrist"]]) < 0.05
+
+
+def test_foot_landmark_distances_are_measured_per_side_and_averaged():
+    truth = BodyCalibration.for_age(12)
+    session = supine_motion(truth, n_frames=60)
+    ankle, toe = INDEX["RAnkle"], INDEX["RBigToe"]
+    # this tracker's right big toe sits 1 cm nearer the ankle than the body it was made from
+    session.positions[:, toe] += (
+        0.01
+        * (session.positions[:, ankle] - session.positions[:, toe])
+        / np.linalg.norm(session.positions[:, ankle] - session.positions[:, toe], axis=-1, keepdims=True)
+    )
+    c = calibrate(session, 12)
+    left = np.linalg.norm(session.positions[:, INDEX["LAnkle"]] - session.positions[:, INDEX["LBigToe"]], axis=-1)
+    right = np.linalg.norm(session.positions[:, ankle] - session.positions[:, toe], axis=-1)
+    assert c.sources["foot"] == "data"
+    assert c.foot["Ankle-BigToe"] == pytest.approx((np.median(left) + np.median(right)) / 2, abs=1e-6)
+    assert set(c.foot) == {"Ankle-Heel", "Ankle-BigToe", "Ankle-SmallToe", "Heel-BigToe", "Heel-SmallToe",
+                           "BigToe-SmallToe"}  # fmt: skip
+    assert c.foot["Ankle-Heel"] == pytest.approx(c.heel_height)
+    assert BodyCalibration.for_age(12).foot == {} and "foot" not in BodyCalibration.for_age(12).sources

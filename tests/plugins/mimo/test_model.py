@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -161,3 +163,35 @@ def test_a_measured_face_is_the_models_face_and_comes_back_from_its_keypoints():
     assert recovered.sources["face"] == "data"
     for name in FACE_FIELDS:
         assert recovered.face[name] == pytest.approx(face[name], abs=1e-6), name
+
+
+def test_a_measured_foot_is_the_models_foot():
+    """Measured distances between foot landmarks (another tracker's heel and toe points) are met exactly by
+    MIMo's rest pose, on both feet, with the sole under the lowest landmark."""
+    import itertools
+
+    shape = {
+        "Ankle": (0, 0, 0),
+        "Heel": (-0.012, 0, -0.03),
+        "BigToe": (0.06, 0.015, -0.022),
+        "SmallToe": (0.05, -0.02, -0.03),
+    }
+    foot = {f"{a}-{b}": math.dist(shape[a], shape[b]) for a, b in itertools.combinations(shape, 2)}
+    typical = BodyCalibration.for_age(12).to_dict()
+    cal = BodyCalibration.from_dict(
+        {**typical, "foot": foot, "heel_height": foot["Ankle-Heel"], "foot_length": foot["Heel-BigToe"]}
+    )
+    model = build_model(cal, floor_height=0.0).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    for side in "RL":
+        for pair, d in {**foot, "Ankle-Heel": cal.heel_height, "Heel-BigToe": cal.foot_length}.items():
+            a, b = pair.split("-")
+            got = np.linalg.norm(data.site(f"kp:{side}{a}").xpos - data.site(f"kp:{side}{b}").xpos)
+            assert got == pytest.approx(d, abs=1e-6), (side, pair)
+        sole = data.geom(f"{'right' if side == 'R' else 'left'}_sole")
+        bottom = sole.xpos[2] - model.geom(sole.id).size[2]
+        lowest = min(data.site(f"kp:{side}{n}").xpos[2] for n in ("Heel", "BigToe", "SmallToe"))
+        assert bottom == pytest.approx(lowest, abs=1e-9)
+    medial = data.site("kp:RBigToe").xpos[1] - data.site("kp:RSmallToe").xpos[1]
+    assert medial > 0 and data.site("kp:LBigToe").xpos[1] - data.site("kp:LSmallToe").xpos[1] == pytest.approx(-medial)
