@@ -23,6 +23,7 @@ from egosim import registry
 from egosim.calibration import calibrate
 from egosim.cleaning import CleaningOptions, clean
 from egosim.errors import InputError
+from egosim.fit_floor import fit_floor
 from egosim.metrics import evaluate
 from egosim.plugin import MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
@@ -196,6 +197,13 @@ def run_retarget(
         "frames_per_second": session.n_frames / retarget_seconds if retarget_seconds > 0 else None,
         "streams": counts,
         "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
+        "fit_floor": fit_floor(
+            session.positions,
+            session.valid(METRIC_MIN_CONFIDENCE),
+            session.fps,
+            session.names,
+            accuracy.top_level()["per_keypoint_mae_mm"],
+        ),
         "modalities": chosen,
         "fps": session.fps,
         "source_format": session.source_format,

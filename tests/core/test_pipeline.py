@@ -46,6 +46,8 @@ def test_report_and_streams(shrunk, tmp_path):
     report = run_retarget(session, "shrunk", tmp_path)
     assert report["position_scale"] == pytest.approx(2.0)
     assert report["mae_position_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert set(report["fit_floor"]["per_keypoint"]) == set(report["per_keypoint_mae_mm"])
+    assert report["fit_floor"]["model_limited"] == []  # a perfect fit is limited by nothing
     assert report["streams"] == {"/keypoints/input": 30, "/keypoints/retargeted": 30, "/proprioception/joints": 30, "/tf": 30}
     assert read_topics(tmp_path / "streams.mcap") == report["streams"]
     assert json.loads((tmp_path / "report.json").read_text())["embodiment_details"] == {"iterations": 1, "replayed": True}
