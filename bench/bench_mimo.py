@@ -194,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ours(noisy, clean.positions, repeats=args.repeats)
     a_input = evaluate(noisy.positions, a["retargeted"].keypoints, reference_confidence=noisy.confidence)
     a_raw = ours(noisy, clean.positions, {"smoothing_hz": 0, "target_smoothing_hz": 0})
-    a_old = ours(noisy, clean.positions, {"smoothing_hz": 2.5, "confidence_weighting": False})
+    a_old = ours(noisy, clean.positions, {"smoothing_hz": 2.5, "target_smoothing_hz": 5.0, "confidence_weighting": False})
+    a_fixed = ours(noisy, clean.positions, {"smoothing_hz": 3.0, "target_smoothing_hz": 5.0})
     a_phys = ours(noisy, clean.positions, {"resolve_contacts": True})
     noise = evaluate(clean.positions, noisy.positions)
     print("(b) noise-free model targets ...", file=sys.stderr)
@@ -260,8 +261,11 @@ def main(argv: list[str] | None = None) -> int:
     say("")
     say("| method | position MAE mm | orientation MAE ° | velocity MAE °/step | frames/s |")
     say("|---|---|---|---|---|")
-    say(row("**ours, defaults** (confidence-weighted, targets penalised-LS 5 Hz, joints 3 Hz)", a))
-    say(row("ours, previous defaults (unweighted, joints 2.5 Hz)", a_old))
+    say(row("**ours, defaults** (confidence-weighted, both smoothers at the session's noise cutoff, "
+            f"{a['retargeted'].details['ik']['smoothing_hz']:.1f} Hz)", a))
+    say(row("ours, fixed cutoffs tuned on seeds 1–3 (targets penalised-LS 5 Hz, joints 3 Hz; default until "
+            "2026-12-17)", a_fixed))
+    say(row("ours, earlier defaults (unweighted, targets 5 Hz, joints 2.5 Hz)", a_old))
     say(row("ours, physically consistent mode (`resolve_contacts`)", a_phys))
     say(row("ours, no smoothing (per-frame IK only)", a_raw))
     say(row("paper: mocap + weld, 1 mj_step/frame", d_weld_a, "fps"))
@@ -321,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         say("")
         say("| method | position MAE mm | orientation MAE ° | velocity MAE °/step | frames/s |")
         say("|---|---|---|---|---|")
-        say(row("ours, defaults (3 Hz joint smoothing is tuned for infants)", c))
+        say(row(f"ours, defaults (noise cutoff {c['retargeted'].details['ik']['smoothing_hz']:.1f} Hz)", c))
         say(row("ours, no smoothing", c_raw))
         say("")
         per_kp = evaluate(c_session.positions, c_raw["retargeted"].keypoints).per_keypoint_mae_mm

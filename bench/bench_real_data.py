@@ -49,8 +49,10 @@ def main(argv: list[str] | None = None) -> int:
             per = report["per_keypoint_mae_mm"]
             used = len(report["keypoints_used"])
             worst = max(per, key=per.get)
+            floor = report["fit_floor"]
             cells.append(f"{report['mae_position_mm']:.1f} / {report['mae_orientation_deg']:.2f}° "
-                         f"(worst {worst} {per[worst]:.0f}; {seconds:.0f} s)")  # fmt: skip
+                         f"(worst {worst} {per[worst]:.0f}; above floor {floor['above_floor_mm']:.1f}; "
+                         f"{seconds:.0f} s)")  # fmt: skip
         rows.append(f"| {capture.name} | {capture.what} | {session.n_frames} | {used} | {sd:.1f} | "
                     + " | ".join(cells) + " |")  # fmt: skip
     lines = [
@@ -61,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
         "an infant (there is no public 3D infant keypoint series); the first "
         f"{args.frames} frames of each, default options, proprioception only, age 24 months (the bodies are "
         "resized to the data). Errors are against the input: position MAE mm / orientation MAE °, with the worst "
-        "keypoint (mm); pyCub's positions are scaled by the hip-to-neck ratio (CONTRACT §4). "
+        "keypoint (mm) and the mean residual above the data's own noise floor (report.json `fit_floor`, "
+        "docs/report.md); pyCub's positions are scaled by the hip-to-neck ratio (CONTRACT §4). "
         "`bone SD` is the median over bones of each bone's robust standard deviation (1.4826 · MAD) of its length "
         "over frames, as the calibration measures it: near 0 for a motion-capture skeleton, centimetres for "
         "markerless triangulation, whose error no rigid body can follow.",

@@ -8,7 +8,7 @@ from functools import partial
 from typing import Any
 
 import numpy as np  # noqa: E402
-from egosim.calibration import BodyCalibration  # noqa: E402
+from egosim.calibration import BodyCalibration, frames_needed  # noqa: E402
 from egosim.errors import InputError  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
@@ -95,7 +95,7 @@ def neck_above_shoulders(positions: np.ndarray, valid: np.ndarray, trunk_length:
     frames; 0 when it is within NECK_TOLERANCE_M or cannot be measured), clamped to a plausible range."""
     i = {n: BODY_25.index(n) for n in ("Neck", "RShoulder", "LShoulder", "MidHip")}
     ok = valid[:, list(i.values())].all(axis=1)
-    if ok.sum() < 5:
+    if ok.sum() < frames_needed(len(positions)):  # as for the bones: one frame is enough for a one-frame session
         return 0.0
     p = positions[ok]
     mid = (p[:, i["RShoulder"]] + p[:, i["LShoulder"]]) / 2

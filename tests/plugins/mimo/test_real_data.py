@@ -1,7 +1,7 @@
 """MIMo on real captures from ../shared (bench/bench_real_data.py's inputs, docs/benchmarks/real-data.md): the
-fits that the benchmark measured stay that good. The bounds are the measured values of 2026-12-17 plus about a
-quarter; they guard against regressions on data that no one here generated, and are deliberately not the
-issue's targets (which these fits do not meet yet: rigid captures 4–10 mm against ≤ 3 mm, feet worst)."""
+fits that the benchmark measured stay that good. The bounds are the measured values of 2026-12-17 (after the
+noise-cutoff smoothing and the measured feet) plus about a quarter; they guard against regressions on data that
+no one here generated, and are deliberately not the issue's targets (which two of these fits do not meet yet)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,15 @@ import pytest
 from egosim.pipeline import run_retarget
 from egosim.testing.real_data import CAPTURES
 
-#: capture -> (position MAE bound mm, orientation MAE bound °), measured 4.2/0.91, 7.9/1.01, 10.5/0.68, 14.3/1.28,
-#: 23.4/1.77 (first 300 frames, defaults)
+#: capture -> (position MAE bound mm, orientation MAE bound °, bound on the mean residual above the fit floor
+#: mm); measured 4.0/0.89/4.0, 1.8/0.34/1.6, 6.5/0.39/6.1, 3.1/0.45/1.9, 18.7/1.36/5.5 (first 300 frames,
+#: defaults)
 BOUNDS = {
-    "bvh-mocapbank": (5.5, 1.2),
-    "bvh-meredith-walk": (10.0, 1.3),
-    "bvh-freebvh": (13.0, 0.9),
-    "c3d-qualisys": (18.0, 1.6),
-    "pose2sim-trc": (29.0, 2.2),
+    "bvh-mocapbank": (5.0, 1.1, 5.0),
+    "bvh-meredith-walk": (2.4, 0.45, 2.1),
+    "bvh-freebvh": (8.2, 0.5, 7.7),
+    "c3d-qualisys": (4.0, 0.6, 2.5),
+    "pose2sim-trc": (23.5, 1.7, 7.0),
 }
 BY_NAME = {c.name: c for c in CAPTURES}
 
@@ -29,15 +30,16 @@ def test_mimo_fits_real_captures_as_measured(name, tmp_path):
         pytest.skip(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
     session = capture.load().slice(0, 300)
     report = run_retarget(session, "mimo", tmp_path, modalities=["proprioception"], age_months=24.0)
-    position, orientation = BOUNDS[name]
+    position, orientation, above_floor = BOUNDS[name]
     assert report["mae_position_mm"] < position, report["per_keypoint_mae_mm"]
     assert report["mae_orientation_deg"] < orientation
+    assert report["fit_floor"]["above_floor_mm"] < above_floor
 
 
-#: capture -> worst single-frame MAE bound (mm); measured over these 12 frames: worst 8.2 and 9.1 mm (medians
-#: 6.6 and 7.7). Calibrating a single frame from the age tables gave 184–280 mm, pulling its bones towards
-#: typical proportions 15.9–31.5 mm.
-SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 11.0, "c3d-qualisys": 12.0}
+#: capture -> worst single-frame MAE bound (mm); measured over these 12 frames: worst 6.9 and 4.6 mm (medians
+#: 3.3 and 2.7). Calibrating a single frame from the age tables gave 184–280 mm, pulling its bones towards
+#: typical proportions 15.9–31.5 mm, leaving the Neck offset unmeasured in one frame 6.6 / 7.7 mm medians.
+SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 8.6, "c3d-qualisys": 5.8}
 
 
 @pytest.mark.slow
