@@ -48,6 +48,9 @@ def build_mjcf(
     ET.SubElement(root, "size", memory="64M")
     vis = ET.SubElement(root, "visual")
     ET.SubElement(vis, "global", offwidth="1000", offheight="1000")
+    # the eyes render offscreen, usually on software GL: a 4096² shadow map and 4× multisampling made each 64×64
+    # eye image cost ~100 ms (15× more than without them); MIMo's eyes render without them too
+    ET.SubElement(vis, "quality", shadowsize="0", offsamples="0")
     ET.SubElement(vis, "headlight", ambient="0.4 0.4 0.4", diffuse="0.6 0.6 0.6")
     asset = ET.SubElement(root, "asset")
     ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width="256", height="256",

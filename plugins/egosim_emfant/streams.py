@@ -116,7 +116,9 @@ def _vision_setup(m, modalities, options, rec, details):
 
 def _renderer(m: mujoco.MjModel, size: int) -> mujoco.Renderer:
     """An offscreen renderer. MuJoCo fixes its OpenGL backend at first import (MUJOCO_GL); switching it later
-    can abort the process, so a failure here is reported instead of retried."""
+    can abort the process, so a failure here is reported instead of retried. The offscreen buffer is sized to
+    the eye image (software GL clears and reads the whole buffer for every image)."""
+    m.vis.global_.offwidth = m.vis.global_.offheight = size
     return mujoco.Renderer(m, size, size)
 
 
