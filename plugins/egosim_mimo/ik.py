@@ -39,6 +39,9 @@ UNOBSERVED_POSTURE_WEIGHT = 1e-3
 MAX_STEP = 0.35
 #: Step halvings tried when an iteration increases the cost.
 MAX_HALVINGS = 4
+#: When a step fails after MAX_HALVINGS, damping of each of these × the mean curvature is added in turn and
+#: the step retried from a fresh Jacobian, before the frame stops.
+BOOST_DAMPING = (1e-6, 1e-3, 1.0)
 #: Iterations between Jacobian refreshes (chord Gauss-Newton); a failed step refreshes it at once.
 REFRESH_EVERY = 3
 #: A joint within this many radians of a limit counts as a limit hit (MIMo's proprioceptive margin).
@@ -138,6 +141,7 @@ class KeypointIK:
         # joints no keypoint can see (wrist rotations, mitten fingers) are held firmly at the relaxed pose
         self.posture = np.where(self.unobserved, UNOBSERVED_POSTURE_WEIGHT, posture_weight)
         self.posture_weight = posture_weight
+        self.secondary = np.isin(np.array(self.ind_names), body.secondary)
 
     # -- state ----------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -268,7 +272,7 @@ class KeypointIK:
         root_pos, root_quat, q = acc_pos, acc_quat, acc_q
         best = np.inf
         dz = np.zeros(n)
-        halvings = 0
+        halvings = boosts = 0
         since_refresh = REFRESH_EVERY  # force a Jacobian on the first iteration
         converged = False
         qpos = d.qpos
@@ -292,8 +296,15 @@ class KeypointIK:
                     root_pos, root_quat, q = _moved(acc_pos, acc_quat, acc_q, dz)
                     since_refresh = REFRESH_EVERY
                     continue
-                root_pos, root_quat, q = acc_pos, acc_quat, acc_q  # no progress along this step: stop here
-                break
+                root_pos, root_quat, q = acc_pos, acc_quat, acc_q
+                if boosts == len(BOOST_DAMPING):
+                    break  # no progress even along a strongly damped step: stop here
+                # stalled (redundant joints make the normal equations near-singular, and Gauss-Newton steps
+                # along the redundancy overshoot): a fresh Jacobian with stronger damping (Levenberg-Marquardt)
+                diag[:] += BOOST_DAMPING[boosts] * np.trace(h) / n
+                boosts += 1
+                halvings, since_refresh = 0, REFRESH_EVERY
+                continue
             acc_pos, acc_quat, acc_q, best, halvings, e_best = root_pos, root_quat, q, cost, 0, e
             if since_refresh >= REFRESH_EVERY:
                 # Gauss-Newton with a Jacobian refreshed only every few steps (a chord method): the pose moves
@@ -395,9 +406,10 @@ def _retry(
     for attempt in ("previous", "cold"):
         if attempt == "previous":
             ik.restore(start)
+            res = ik.solve(targets, ok, max_iterations=max(100, ik.max_iterations), weights=weights)
         else:
             ik.initialise(targets, ok)
-        res = ik.solve(targets, ok, max_iterations=max(100, ik.max_iterations), weights=weights)
+            res = _staged_solve(ik, targets, ok, max(100, ik.max_iterations), weights)
         if res.residual_m < best.residual_m:
             best, best_state = res, ik.state()
     ik.restore(best_state)
@@ -405,16 +417,32 @@ def _retry(
     return FrameResult(first.iterations + best.iterations, best.converged, best.residual_m)
 
 
+def _staged_solve(
+    ik: KeypointIK, targets: np.ndarray, ok: np.ndarray, max_iterations: int, weights: np.ndarray | None
+) -> FrameResult:
+    """Solve from a cold start with the secondary joints held at rest, then with them free (see _cold_start)."""
+    iterations = 0
+    if ik.secondary.any():
+        free = ik.posture
+        ik.posture = np.where(ik.secondary, UNOBSERVED_POSTURE_WEIGHT, free)
+        iterations = ik.solve(targets, ok, max_iterations=max_iterations, weights=weights).iterations
+        ik.posture = free
+    res = ik.solve(targets, ok, max_iterations=max_iterations, weights=weights)
+    return FrameResult(iterations + res.iterations, res.converged, res.residual_m)
+
+
 def _cold_start(ik: KeypointIK, targets: np.ndarray, ok: np.ndarray, weights: np.ndarray | None) -> FrameResult:
     """The first frame has no previous pose to start from: three starts (the rest pose with the root placed by
     the trunk and by the whole body, and the middle of every joint's range), whichever fits best. A single start
     from the stretched-out rest pose can end 70 mm off on a supine infant with flexed limbs, or with an arm
-    folded the wrong way."""
+    folded the wrong way. Each start first holds the secondary joints (a shoulder girdle, a freed upper trunk)
+    at rest and frees them from where that ends: freed from the start, their extra redundancy let a cold start
+    settle 30–70 mm off on real frames that MIMo's joints alone fit to a few millimetres."""
     best, best_state = None, None
-    middle = np.where(ik.unobserved, ik.rest, (ik.lower + ik.upper) / 2)
+    middle = np.where(ik.unobserved | ik.secondary, ik.rest, (ik.lower + ik.upper) / 2)
     for whole_body, posture in ((False, None), (True, None), (False, middle)):
         ik.initialise(targets, ok, whole_body=whole_body, posture=posture)
-        res = ik.solve(targets, ok, max_iterations=max(200, ik.max_iterations), weights=weights)
+        res = _staged_solve(ik, targets, ok, max(200, ik.max_iterations), weights)
         if best is None or res.residual_m < best.residual_m:
             best, best_state = res, ik.state()
     ik.restore(best_state)

@@ -8,7 +8,7 @@ MIMo's 18-month maximum torque (N·m), scaled with the body by the model generat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,37 @@ LEG = (
 )
 
 ALL_SPECS: tuple[JointSpec, ...] = TRUNK + HEAD + EYES + ARM + LEG
+
+#: Real keypoints need more than MIMo's trunk and shoulders (#11): a shoulder girdle that lifts and brings
+#: forward the shoulder against the trunk (sternoclavicular elevation and protraction, pivoting at the medial
+#: end of the clavicle: `model.clavicle_pivot`), ahead of the shoulder joints on the same body so those turn
+#: with it. Ranges are adult clinical sternoclavicular ranges (elevation ≈ 40°, depression ≈ 10°, protraction
+#: ≈ 15–20°, retraction ≈ 25–30°; no infant table exists in shared/reference); stiffness and gear are our
+#: estimates, between MIMo's shoulder and trunk values.
+GIRDLE = (
+    JointSpec("shoulder_elevation", "upper_arm", (-1, 0, 0), (-10, 40), 0.5, 0.1, 0, 0.004, 2.0, paired=True),
+    JointSpec("shoulder_protraction", "upper_arm", (0, 0, -1), (-25, 20), 0.5, 0.1, 0, 0.004, 2.0, paired=True),
+)
+#: "mimo": MIMo's joints exactly (46 independent DoF); "extended" (the default): the girdle, and the upper trunk
+#: (hip_lean2, hip_rot2, hip_bend2) no longer slaved to the lower, so thorax and lumbar spine bend apart
+#: (MIMo couples them with tight tendons; each keeps its own range and takes its master's motor).
+JOINT_SETS = ("extended", "mimo")
+
+
+def joint_set(name: str) -> tuple[JointSpec, ...]:
+    """The joint specs of a joint set, in model order."""
+    if name == "mimo":
+        return ALL_SPECS
+    if name != "extended":
+        raise ValueError(f"joint set {name!r} is not one of {JOINT_SETS}")
+    gear = {s.name: s for s in TRUNK if not s.master}
+    free_trunk = tuple(
+        replace(s, master="", coef=0.0, gear=gear[s.master].gear, ctrlrange=gear[s.master].ctrlrange) if s.master else s
+        for s in TRUNK
+    )
+    return free_trunk + HEAD + EYES + GIRDLE + ARM + LEG
+
+
 #: MIMo's mass (kg) at 18 months, used to scale motor strength with body size.
 REFERENCE_MASS_KG = 10.905
 
@@ -92,9 +123,9 @@ def body_name(spec: JointSpec, side: str) -> str:
     return f"{prefix}{spec.body}"
 
 
-def expanded() -> list[tuple[JointSpec, str]]:
-    """Every hinge with its side ("R", "L" or "" for midline), in model order."""
+def expanded(specs: tuple[JointSpec, ...] = ALL_SPECS) -> list[tuple[JointSpec, str]]:
+    """Every hinge of `specs` with its side ("R", "L" or "" for midline), in model order."""
     out: list[tuple[JointSpec, str]] = []
-    for spec in ALL_SPECS:
+    for spec in specs:
         out.extend([(spec, "R"), (spec, "L")] if spec.paired else [(spec, "")])
     return out

@@ -10,7 +10,8 @@ MANIFEST = Manifest(
     runtime="egosim_mimo.runtime:MimoEmbodiment",
     display_name="MIMo-like infant (MuJoCo)",
     description=(
-        "A MIMo-like infant built from primitives and resized to the recorded infant (46 DoF + free root); "
+        "A MIMo-like infant built from primitives and resized to the recorded infant (MIMo's 46 DoF, plus a "
+        "shoulder girdle and a thorax that bends apart from the lumbar spine: 53 DoF + free root); "
         "sub-millimetre position IK and proprioception, vestibular, touch and binocular vision replay."
     ),
     modalities=("proprioception", "touch", "vision", "vestibular"),
@@ -25,6 +26,9 @@ MANIFEST = Manifest(
         # 1/2) where the detector is fully confident; less confident stretches are smoothed more (0 = off;
         # "auto" as above)
         "target_smoothing_hz": "auto",
+        # "extended": MIMo's joints + shoulder girdle (elevation, protraction) + upper trunk freed from the lower
+        # (53 DoF); "mimo": MIMo's 46 exactly
+        "joint_set": "extended",
         "confidence_weighting": True,  # weight each keypoint's IK pull by its detector confidence
         "resolve_contacts": False,  # physically consistent mode: push overlapping body parts apart after IK
         "max_iterations": 30,

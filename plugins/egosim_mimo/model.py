@@ -40,6 +40,9 @@ DENSITY = {"core": 1065.0, "upper": 920.0, "hand": 920.0, "foot": 830.0, "toes":
 SKIN = "0.95 0.78 0.66 1"
 SITE_GROUP = 4  # keypoint sites are hidden from the eye cameras (default site groups shown: 0-2)
 SENSOR_SITES = ("vestibular",)
+#: Fraction of the half shoulder width the clavicle spans, from the sternoclavicular joint to the shoulder
+#: keypoint (adult clavicle ≈ 15 cm against a ≈ 19 cm half biacromial breadth; our estimate for infants too).
+CLAVICLE_SPAN = 0.8
 
 
 def f(*values: float) -> str:
@@ -56,6 +59,9 @@ class BodyModel:
     slaved: dict[str, tuple[str, float]] = field(default_factory=dict)  # slave -> (master, coef)
     touch_spacing: dict[str, float] = field(default_factory=dict)  # body -> sensor spacing (m)
     eye_joints: dict[str, tuple[str, str, str]] = field(default_factory=dict)
+    #: joints that refine a pose MIMo's own joints already find (the extended set's girdle and upper trunk): a
+    #: cold start holds them at rest first, then frees them
+    secondary: tuple[str, ...] = ()
 
     def compile(self) -> mujoco.MjModel:
         import mujoco
@@ -137,13 +143,18 @@ def build_model(
     offscreen: tuple[int, int] = (640, 480),
     fovy_deg: float = 60.0,
     neck_above_shoulders: float = 0.0,
+    joint_set: str = "extended",
 ) -> BodyModel:
-    """The MJCF of an infant with `cal`'s sizes; `floor_height` adds a floor plane at that z.
+    """The MJCF of an infant with `cal`'s sizes; `floor_height` adds a floor plane at that z; `joint_set` is
+    "extended" (MIMo's joints, the upper trunk freed from the lower and a shoulder girdle) or "mimo"
+    (`joints.joint_set`).
 
     `neck_above_shoulders` (m) puts the Neck site that far above the shoulder line (trackers differ: OpenPose's
     Neck is near the shoulder midpoint, marker sets put it at C7); |MidHip − Neck| stays `trunk_length`.
     """
     neck_lift = neck_above_shoulders
+    specs = J.joint_set(joint_set)
+    by_body = _by_body(specs)
     L = cal.trunk_length - neck_lift  # MidHip to the shoulder line
     s_h = L / MIMO_TRUNK_LENGTH  # trunk height scale
     s_w = cal.shoulder_width / MIMO_SHOULDER_WIDTH
@@ -230,12 +241,12 @@ def build_model(
     capsule_y(x, "lb", r, hl, (-0.002 * s_r, 0, 0.012 * s_h), DENSITY["core"])
 
     x.open(f'<body name="lower_body" pos="0 0 {z_lower:.10g}">')
-    hinges(x, J.TRUNK[0:3], "")
+    hinges(x, by_body["lower_body"], "")
     r, hl = trunk_capsule(0.053, 0.035, s_hip)
     capsule_y(x, "cb", r, hl, (0.005 * s_r, 0, 0.075 * s_h - z_lower), DENSITY["core"])
 
     x.open(f'<body name="upper_body" pos="0 0 {z_upper - z_lower:.10g}">')
-    hinges(x, J.TRUNK[3:6], "")
+    hinges(x, by_body["upper_body"], "")
     r, hl = trunk_capsule(0.052, 0.035, s_w)
     capsule_y(x, "ub1", r, hl, (0.007 * s_r, 0, 0.142 * s_h - z_upper), DENSITY["upper"])
     r, hl = trunk_capsule(0.048, 0.039, s_w)
@@ -243,7 +254,7 @@ def build_model(
 
     # Head (child of upper_body, as in MIMo).
     x.open(f'<body name="head" pos="0 0 {cal.trunk_length + h - z_upper:.10g}">')
-    hinges(x, J.HEAD, "")
+    hinges(x, by_body["head"], "")
     x.add(f'<geom name="head" type="sphere" size="{r_head:.10g}" pos="{f(*head_centre)}" density="{DENSITY["core"]}"/>')
     x.add(f'<site name="vestibular" pos="{f(*head_centre)}" size="0.005"/>')
     x.add(f'<site name="kp:Nose" pos="{f(nose_x, 0, nose_z)}"/>')
@@ -253,7 +264,7 @@ def build_model(
     for side, sy in (("R", -1), ("L", 1)):
         name = "right_eye" if side == "R" else "left_eye"
         x.open(f'<body name="{name}" pos="{f(eye_x, sy * eye_y, eye_z)}">')
-        hinges(x, J.EYES, side)
+        hinges(x, by_body["eye"], side)
         x.add(
             f'<geom name="{name}" type="sphere" size="{eye_r:.10g}" density="{DENSITY["eye"]}" rgba="0.95 0.95 0.95 1"/>'
         )
@@ -265,18 +276,18 @@ def build_model(
     x.close("body")  # head
 
     x.open(f'<body name="chest" pos="0 0 {z_chest - z_upper:.10g}">')
-    hinges(x, J.TRUNK[6:8], "")
+    hinges(x, by_body["chest"], "")
     r, hl = trunk_capsule(0.041, 0.047, s_w)
     capsule_y(x, "ub3", r, hl, (0, 0, 0.264 * s_h - z_chest), DENSITY["upper"])
     x.add(f'<site name="kp:Neck" pos="0 0 {z_neck_site:.10g}"/>')
     for side, sy in (("R", -1), ("L", 1)):
-        arm(x, cal, side, (0.0, sy * sw2, z_shoulders))
+        arm(x, cal, side, (0.0, sy * sw2, z_shoulders), by_body)
     x.close("body")  # chest
     x.close("body")  # upper_body
     x.close("body")  # lower_body
 
     for side, sy in (("R", -1), ("L", 1)):
-        leg(x, cal, side, (0.0, sy * hw2, 0.0), feet, heel_x, heel_z, sole_t, toes_origin, toe_reach)
+        leg(x, cal, side, (0.0, sy * hw2, 0.0), by_body, feet, heel_x, heel_z, sole_t, toes_origin, toe_reach)
     x.close("body")  # hip
     x.close("worldbody")
 
@@ -285,14 +296,14 @@ def build_model(
         x.add(f'<exclude body1="{a}" body2="{b}"/>')
     x.close("contact")
 
-    slaved = {J.side_name(s, ""): (f"robot:{s.master}", s.coef) for s in J.ALL_SPECS if s.master}
+    slaved = {J.side_name(s, ""): (f"robot:{s.master}", s.coef) for s in specs if s.master}
     x.open("<equality>")
     for slave, (master, coef) in slaved.items():
         x.add(f'<joint joint1="{slave}" joint2="{master}" polycoef="0 {coef:g} 0 0 0" solref="0.01 1"/>')
     x.close("equality")
 
     x.open("<actuator>")
-    for spec, side in J.expanded():
+    for spec, side in J.expanded(specs):
         if spec.gear and not spec.master:
             name = J.side_name(spec, side)
             x.add(
@@ -306,7 +317,7 @@ def build_model(
     x.close("sensor")
     x.close("mujoco")
 
-    names = [J.side_name(s, side) for s, side in J.expanded()]
+    names = [J.side_name(s, side) for s, side in J.expanded(specs)]
     eye_joints = {
         side: tuple(
             f"robot:{'right' if side == 'R' else 'left'}_{n}"
@@ -318,17 +329,27 @@ def build_model(
     for body in BODY_NAMES:
         kind = body.removeprefix("right_").removeprefix("left_")
         spacing[body] = TOUCH_SPACING[kind]
-    return BodyModel(xml=x.text(), joint_names=names, slaved=slaved, touch_spacing=spacing, eye_joints=eye_joints)
+    mimo = {J.side_name(sp, sd) for sp, sd in J.expanded(J.ALL_SPECS) if not sp.master}
+    secondary = tuple(n for n in names if n not in mimo and n not in slaved)
+    return BodyModel(
+        xml=x.text(), joint_names=names, slaved=slaved, touch_spacing=spacing, eye_joints=eye_joints,
+        secondary=secondary,
+    )  # fmt: skip
 
 
-def hinges(x: _Xml, specs: tuple[J.JointSpec, ...], side: str) -> None:
+def hinges(
+    x: _Xml, specs: tuple[J.JointSpec, ...], side: str, pivots: dict[str, tuple[float, float, float]] | None = None
+) -> None:
+    """Hinges at the body origin, or at `pivots[name]` (body frame) for those named there."""
     for spec in specs:
         axis = J.mirrored_axis(spec.axis) if side == "L" else spec.axis
+        at = (pivots or {}).get(spec.name)
+        pos = f' pos="{f(*at)}"' if at is not None else ""
         n = math.sqrt(sum(a * a for a in axis))
         lo, hi = spec.range_deg
         ref = min(max(spec.springref_deg, lo), hi)
         x.add(
-            f'<joint name="{J.side_name(spec, side)}" type="hinge" axis="{f(*(a / n for a in axis))}" '
+            f'<joint name="{J.side_name(spec, side)}" type="hinge"{pos} axis="{f(*(a / n for a in axis))}" '
             f'range="{f(lo, hi)}" stiffness="{spec.stiffness:g}" damping="{spec.damping:g}" '
             f'springref="{ref:g}" armature="{spec.armature:g}"/>'
         )
@@ -350,15 +371,23 @@ def _by_body(specs) -> dict[str, tuple]:
     return {body: tuple(items) for body, items in grouped.items()}
 
 
-def arm(x: _Xml, cal: BodyCalibration, side: str, pos: tuple[float, float, float]) -> None:
-    """Upper arm (frame turned 180° about x, so +z runs down the arm), forearm, hand and mitten fingers."""
+def clavicle_pivot(cal: BodyCalibration, side: str) -> tuple[float, float, float]:
+    """Where the shoulder girdle pivots (the sternoclavicular joint), in the upper arm's frame: CLAVICLE_SPAN of
+    the half shoulder width towards the midline from the shoulder (the arm frame's y is mirrored)."""
+    span = CLAVICLE_SPAN * cal.shoulder_width / 2
+    return (0.0, -span if side == "R" else span, 0.0)
+
+
+def arm(x: _Xml, cal: BodyCalibration, side: str, pos: tuple[float, float, float], spec: dict[str, tuple]) -> None:
+    """Upper arm (frame turned 180° about x, so +z runs down the arm), forearm, hand and mitten fingers; the
+    girdle's hinges (if `spec` has them) pivot at the clavicle's medial end."""
     p = "right_" if side == "R" else "left_"
     ua, fa, lh, wh = cal.upper_arm, cal.forearm, cal.hand_length, cal.hand_width
     ru, rf = cal.upper_arm_radius, cal.forearm_radius
-    spec = _by_body(J.ARM)
+    pivot = clavicle_pivot(cal, side)
     x.open(f'<body name="{p}upper_arm" pos="{f(*pos)}" quat="0 1 0 0">')
     x.add(f'<site name="kp:{side}Shoulder"/>')
-    hinges(x, spec["upper_arm"], side)
+    hinges(x, spec["upper_arm"], side, {g.name: pivot for g in J.GIRDLE})
     x.add(
         f'<geom name="{p}uarm" type="capsule" size="{ru:.10g}" fromto="0 0 {0.3 * ru:.10g} 0 0 {ua - 0.3 * ru:.10g}" density="{DENSITY["core"]}"/>'
     )
@@ -395,6 +424,7 @@ def leg(
     cal: BodyCalibration,
     side: str,
     pos: tuple[float, float, float],
+    spec: dict[str, tuple],
     feet: dict[str, tuple[float, float, float]],
     heel_x: float,
     heel_z: float,
@@ -413,7 +443,6 @@ def leg(
 
     th, sh, fw = cal.thigh, cal.shank, cal.foot_width
     rt, rs = cal.thigh_radius, cal.shank_radius
-    spec = _by_body(J.LEG)
     x.open(f'<body name="{p}upper_leg" pos="{f(*pos)}">')
     x.add(f'<site name="kp:{side}Hip"/>')
     hinges(x, spec["upper_leg"], side)

@@ -19,6 +19,7 @@ import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
 from egosim_mimo.contacts import ContactResolver  # noqa: E402
 from egosim_mimo.filtering import CONFIDENCE_POWER, smooth_targets  # noqa: E402
 from egosim_mimo.ik import KeypointIK, solve_sequence  # noqa: E402
+from egosim_mimo.joints import JOINT_SETS  # noqa: E402
 from egosim_mimo.manifest import MANIFEST  # noqa: E402
 from egosim_mimo.model import build_model  # noqa: E402
 
@@ -54,6 +55,8 @@ def check_options(options: Mapping[str, Any]) -> None:
     number("vision_fov_deg", 5, 170)
     number("vision_every", 1, 10_000)
     number("touch_scale", 0.25, 100)
+    if options["joint_set"] not in JOINT_SETS:
+        raise InputError(f"option joint_set={options['joint_set']!r} for embodiment 'mimo' must be one of {JOINT_SETS}")
     if options["fixate"] not in FIXATE_CHOICES:
         raise InputError(f"option fixate={options['fixate']!r} for embodiment 'mimo' must be one of {FIXATE_CHOICES}")
     for key in ("floor", "self_touch_only", "confidence_weighting", "resolve_contacts"):
@@ -108,7 +111,7 @@ def neck_above_shoulders(positions: np.ndarray, valid: np.ndarray, trunk_length:
 
 
 class MimoEmbodiment(Embodiment):
-    """MIMo-like infant resized to the calibration (46 DoF + free root)."""
+    """MIMo-like infant resized to the calibration (MIMo's 46 DoF, 53 with the extended joint set, + free root)."""
 
     manifest = MANIFEST
 
@@ -116,7 +119,7 @@ class MimoEmbodiment(Embodiment):
         super().__init__(calibration, options)
         check_options(self.options)
         self.neck_lift = 0.0
-        self.body = build_model(calibration)
+        self.body = build_model(calibration, joint_set=self.options["joint_set"])
         self.model = self.body.compile()
 
     def _ik(self) -> KeypointIK:
@@ -145,7 +148,7 @@ class MimoEmbodiment(Embodiment):
         lift = neck_above_shoulders(positions, valid, self.calibration.trunk_length)
         if lift != self.neck_lift:  # this tracker's Neck is not the shoulder midpoint: move the site
             self.neck_lift = lift
-            self.body = build_model(self.calibration, neck_above_shoulders=lift)
+            self.body = build_model(self.calibration, neck_above_shoulders=lift, joint_set=o["joint_set"])
             self.model = self.body.compile()
         # detector confidence scales each keypoint's weight in the target smoother and its pull in the IK: an
         # uncertain detection is usually a worse one
@@ -244,6 +247,8 @@ class MimoEmbodiment(Embodiment):
         qpos_hint = np.tile(self.model.qpos0, (len(retargeted.joint_positions), 1))
         qpos_hint[:, 0:7] = retargeted.root_poses
         qpos_hint[:, 7:] = retargeted.joint_positions  # joint_names are in model order
-        build = partial(build_model, self.calibration, neck_above_shoulders=self.neck_lift)
+        build = partial(
+            build_model, self.calibration, neck_above_shoulders=self.neck_lift, joint_set=self.options["joint_set"]
+        )
         replayer = Replayer(self.body, build, self.options, qpos_hint)
         return replayer.run(retargeted, modalities, sink, progress)

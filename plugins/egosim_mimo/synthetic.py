@@ -242,7 +242,9 @@ def raw_motion(seed: int, n_frames: int, fps: float, age_months: float):
     joint angles, (T, 7) root poses, calibration)."""
     rng = np.random.default_rng(seed)
     cal = BodyCalibration.for_age(age_months)
-    body = build_model(cal, floor_height=0.0)  # the floor only matters to the self-contact repair
+    # MIMo's own joint set (the sample's truth moves no shoulder girdle); the floor only matters to the
+    # self-contact repair
+    body = build_model(cal, floor_height=0.0, joint_set="mimo")
     ik = KeypointIK(body.compile(), body)
     q = joint_trajectories(ik, n_frames, fps, rng)
     # pelvis: small roll/tilt and slow drift on the floor

@@ -23,3 +23,12 @@ def body6(cal6):
 
     body = build_model(cal6)
     return body, body.compile()
+
+
+@pytest.fixture(scope="module")
+def mimo_body6(cal6):
+    """MIMo's own joint set (46 independent DoF), without the extended set's girdle and freed upper trunk."""
+    from egosim_mimo.model import build_model
+
+    body = build_model(cal6, joint_set="mimo")
+    return body, body.compile()

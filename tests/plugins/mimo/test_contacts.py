@@ -20,7 +20,7 @@ FRAMES = 600
 @pytest.fixture(scope="module")
 def generated():
     keypoints, traj, cal = clean_motion(seed=0, n_frames=FRAMES)
-    body = build_model(cal, floor_height=0.0)
+    body = build_model(cal, floor_height=0.0, joint_set="mimo")  # the generator's joint set
     return keypoints, traj, cal, body, body.compile()
 
 

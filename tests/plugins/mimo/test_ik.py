@@ -48,8 +48,8 @@ def test_jacobian_matches_finite_differences(ik):
     np.testing.assert_allclose(jac, numeric, atol=2e-5)
 
 
-def test_recovers_known_joint_angles(body6):
-    body, model = body6
+def test_recovers_known_joint_angles(mimo_body6):
+    body, model = mimo_body6
     ik = KeypointIK(model, body, tolerance=1e-8, smoothness_weight=0.0, posture_weight=0.0)
     rng = np.random.default_rng(2)
     for _ in range(3):
@@ -74,6 +74,36 @@ def test_recovers_known_joint_angles(body6):
         fitted = {b: ik.d.xquat[ik.m.body(b).id].copy() for b in ("chest", "head")}
         _targets(ik, truth, [0.05, 0.02, 0.3], [1, 0, 0, 0])
         for b, quat in fitted.items():
+            angle = 2 * np.degrees(np.arccos(min(1.0, abs(quat @ ik.d.xquat[ik.m.body(b).id]))))
+            assert angle < 0.5, b
+
+
+def test_extended_joint_set_fits_its_own_poses_and_recovers_the_limbs(body6):
+    """With the shoulder girdle and the freed upper trunk, BODY_25 no longer pins the chest (the girdle can
+    take up what the chest does) nor the pelvis's tilt (the lower trunk can bend under it), so the fit is
+    checked on what the keypoints do determine: every keypoint, the elbows, knees and ankles joint by joint,
+    and the orientation of each upper arm and thigh. The default posture weight resolves the redundancy
+    (without it the normal equations are singular along it)."""
+    body, model = body6
+    ik = KeypointIK(model, body, tolerance=1e-8, smoothness_weight=0.0)
+    assert ik.secondary.sum() == 7  # 4 girdle hinges, 3 upper-trunk hinges
+    rng = np.random.default_rng(2)
+    names = [n.removeprefix("robot:") for n in ik.ind_names]
+    limb = np.array([n.endswith(("elbow", "knee", "foot1", "foot2")) for n in names])
+    segments = ("right_upper_arm", "left_upper_arm", "right_upper_leg", "left_upper_leg")
+    for _ in range(3):
+        truth = _pose(ik, rng)
+        targets = _targets(ik, truth, [0.05, 0.02, 0.3], [1, 0, 0, 0])
+        arms = {b: ik.d.xquat[ik.m.body(b).id].copy() for b in segments}
+        ik.reset()
+        ik.q = np.clip(truth + rng.normal(0, 0.05, truth.shape), ik.lower, ik.upper)
+        ik.root_pos = np.array([0.05, 0.02, 0.3])
+        ik.q_prev = None
+        res = ik.solve(targets, np.ones(25, bool), max_iterations=200)
+        assert res.residual_m < 1e-4  # the default posture weight's pull on the redundant joints: ~0.02 mm
+        error = np.degrees(np.abs(ik.q - truth))
+        assert error[limb].max() < 0.5, dict(zip(np.array(names)[limb], error[limb].round(2)))
+        for b, quat in arms.items():
             angle = 2 * np.degrees(np.arccos(min(1.0, abs(quat @ ik.d.xquat[ik.m.body(b).id]))))
             assert angle < 0.5, b
 

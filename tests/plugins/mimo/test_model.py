@@ -68,8 +68,8 @@ def test_default_pose_reproduces_calibrated_lengths_exactly(name):
     np.testing.assert_allclose(p["MidHip"], (p["RHip"] + p["LHip"]) / 2, atol=1e-12)
 
 
-def test_mimo_joint_set(body6):
-    body, model = body6
+def test_mimo_joint_set(mimo_body6):
+    body, model = mimo_body6
     assert len(body.joint_names) == 49  # newest mitten MIMo: 49 hinges ...
     assert len(body.joint_names) - len(body.slaved) == 46  # ... 46 independent DoF
     assert model.nq == 7 + 49 and model.nv == 6 + 49
@@ -81,6 +81,32 @@ def test_mimo_joint_set(body6):
     np.testing.assert_allclose(model.joint("robot:right_hip2").axis, [1, 0, 0])
     np.testing.assert_allclose(model.joint("robot:left_hip2").axis, [-1, 0, 0])
     np.testing.assert_allclose(model.joint("robot:left_knee").axis, [0, -1, 0])
+
+
+def test_extended_joint_set_adds_a_shoulder_girdle_and_frees_the_upper_trunk(body6, cal6):
+    """MIMo's joints plus sternoclavicular elevation and protraction per side (pivoting at the clavicle's
+    medial end) and the upper-trunk hinges on their own motors: 53 independent DoF, same rest pose."""
+    body, model = body6
+    assert len(body.joint_names) == 53 and body.slaved == {}
+    assert model.nq == 7 + 53 and model.nu == 53
+    mimo = build_model(cal6, joint_set="mimo").compile()
+    rest, rest_mimo = mujoco.MjData(model), mujoco.MjData(mimo)
+    mujoco.mj_kinematics(model, rest)
+    mujoco.mj_kinematics(mimo, rest_mimo)
+    for n in BODY_25:
+        np.testing.assert_allclose(rest.site(f"kp:{n}").xpos, rest_mimo.site(f"kp:{n}").xpos, atol=1e-12)
+    for side, sy in (("right", -1), ("left", 1)):
+        shoulder = rest.site(f"kp:{side[0].upper()}Shoulder").xpos.copy()
+        for joint, moved in (("elevation", 2), ("protraction", 0)):  # raises / brings forward the shoulder
+            d = mujoco.MjData(model)
+            d.qpos[model.joint(f"robot:{side}_shoulder_{joint}").qposadr[0]] = np.radians(20)
+            mujoco.mj_kinematics(model, d)
+            step = d.site(f"kp:{side[0].upper()}Shoulder").xpos - shoulder
+            span = 0.8 * cal6.shoulder_width / 2  # CLAVICLE_SPAN
+            assert step[moved] == pytest.approx(span * np.sin(np.radians(20)), rel=1e-6)
+            assert sy * step[1] < 0  # the shoulder swings about a pivot nearer the midline
+    with pytest.raises(ValueError, match="joint set"):
+        build_model(cal6, joint_set="human")
 
 
 def test_infant_mass_and_densities(cal6):

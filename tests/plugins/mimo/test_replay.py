@@ -73,7 +73,7 @@ def test_topics_and_transforms(replayed):
 def test_proprioception_and_vestibular_values(replayed):
     emb, retargeted, _, messages, _ = replayed
     joints = messages["/proprioception/joints"][5]
-    assert len(joints["name"]) == 49 and len(joints["effort"]) == 49
+    assert len(joints["name"]) == 53 and len(joints["effort"]) == 53  # the extended joint set
     not_eyes = ["eye" not in n for n in joints["name"]]  # the eyes fixate the right hand during replay
     np.testing.assert_allclose(
         np.array(joints["position"])[not_eyes], retargeted.joint_positions[5][not_eyes], atol=1e-6
