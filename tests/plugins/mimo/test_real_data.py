@@ -1,7 +1,7 @@
 """MIMo on real captures from ../shared (bench/bench_real_data.py's inputs, docs/benchmarks/real-data.md): the
 fits that the benchmark measured stay that good. The bounds are the measured values of 2026-12-17 (after the
-noise-cutoff smoothing and the measured feet) plus about a quarter; they guard against regressions on data that
-no one here generated, and are deliberately not the issue's targets (which two of these fits do not meet yet)."""
+noise-cutoff smoothing, the measured feet and the extended joint set) plus a quarter or more; they guard against regressions on data that
+no one here generated; the issue's targets (≤ 3 mm on rigid captures) are met by the first four."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ from egosim.pipeline import run_retarget
 from egosim.testing.real_data import CAPTURES
 
 #: capture -> (position MAE bound mm, orientation MAE bound °, bound on the mean residual above the fit floor
-#: mm); measured 4.0/0.89/4.0, 1.8/0.34/1.6, 6.5/0.39/6.1, 3.1/0.45/1.9, 18.7/1.36/5.5 (first 300 frames,
+#: mm); measured 2.4/0.70/2.4, 0.5/0.06/0.3, 1.9/0.11/1.5, 2.7/0.39/1.5, 18.7/1.33/5.5 (first 300 frames,
 #: defaults)
 BOUNDS = {
-    "bvh-mocapbank": (5.0, 1.1, 5.0),
-    "bvh-meredith-walk": (2.4, 0.45, 2.1),
-    "bvh-freebvh": (8.2, 0.5, 7.7),
-    "c3d-qualisys": (4.0, 0.6, 2.5),
+    "bvh-mocapbank": (3.0, 0.9, 3.0),
+    "bvh-meredith-walk": (1.0, 0.15, 0.8),
+    "bvh-freebvh": (2.8, 0.25, 2.3),
+    "c3d-qualisys": (3.4, 0.5, 2.0),
     "pose2sim-trc": (23.5, 1.7, 7.0),
 }
 BY_NAME = {c.name: c for c in CAPTURES}
@@ -36,10 +36,10 @@ def test_mimo_fits_real_captures_as_measured(name, tmp_path):
     assert report["fit_floor"]["above_floor_mm"] < above_floor
 
 
-#: capture -> worst single-frame MAE bound (mm); measured over these 12 frames: worst 6.9 and 4.6 mm (medians
-#: 3.3 and 2.7). Calibrating a single frame from the age tables gave 184–280 mm, pulling its bones towards
+#: capture -> worst single-frame MAE bound (mm); measured over these 12 frames: worst 4.6 and 2.9 mm (medians
+#: 1.7 and 2.3). Calibrating a single frame from the age tables gave 184–280 mm, pulling its bones towards
 #: typical proportions 15.9–31.5 mm, leaving the Neck offset unmeasured in one frame 6.6 / 7.7 mm medians.
-SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 8.6, "c3d-qualisys": 5.8}
+SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 5.8, "c3d-qualisys": 3.7}
 
 
 @pytest.mark.slow
