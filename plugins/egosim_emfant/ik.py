@@ -20,6 +20,11 @@ from egosim_emfant.model import InfantModel
 MIN_KEYPOINTS = 3
 #: Largest angle change (rad) of any joint in one IK step.
 MAX_STEP_RAD = 0.35
+#: A frame is refitted from a cold start when its residual exceeds both of these (the running mean over about
+#: RECENT_FRAMES frames × RETRY_FACTOR, and RETRY_FLOOR_M), as MIMo's IK does.
+RETRY_FLOOR_M = 0.002
+RETRY_FACTOR = 2.5
+RECENT_FRAMES = 30
 
 
 @dataclass
@@ -132,6 +137,20 @@ class KeypointIK:
             q[3:7] = quat
         return q
 
+    def cold_start(self, target: np.ndarray, weight: np.ndarray, iterations: int) -> tuple[np.ndarray, float]:
+        """The best fit (pose, residual m) from two starts: the reference pose and every hinge at the middle of
+        its range, both placed by `initial_pose`. From the reference pose alone (arms hanging straight) an
+        adult's bent arm could end with the elbow pinned at full extension and the wrist 5 cm off."""
+        best, best_fit = None, np.inf
+        for middle in (False, True):
+            q = self.initial_pose(target, weight)
+            if middle:
+                q[self.im.qpos_adr] = self.im.coupled_hinges((self.lo + self.hi) / 2)
+            fit = self.solve_frame(q, target, weight, iterations)
+            if fit < best_fit:
+                best, best_fit = q, fit
+        return best, best_fit
+
     def solve(
         self,
         targets: np.ndarray,
@@ -144,6 +163,7 @@ class KeypointIK:
         out = np.zeros((n, self.m.nq))
         residual = np.full(n, np.nan)
         q = None
+        typical = None  # running mean of recent residuals (m)
         for t in range(n):
             weight = np.where(np.isfinite(targets[t]).all(axis=1), weights[t], 0.0)
             target = np.nan_to_num(targets[t])
@@ -151,10 +171,15 @@ class KeypointIK:
                 out[t] = q if q is not None else self.m.qpos0
                 continue
             if q is None:
-                q = self.initial_pose(target, weight)
-                residual[t] = self.solve_frame(q, target, weight, first_iterations)
+                q, residual[t] = self.cold_start(target, weight, first_iterations)
             else:
                 residual[t] = self.solve_frame(q, target, weight, iterations)
+                if typical is not None and residual[t] > max(RETRY_FLOOR_M, RETRY_FACTOR * typical):
+                    # a warm start can carry a limb into the wrong branch and keep it there: try a cold start
+                    cold, fit = self.cold_start(target, weight, first_iterations)
+                    if fit < residual[t]:
+                        q, residual[t] = cold, fit
+            typical = residual[t] if typical is None else typical + (residual[t] - typical) / RECENT_FRAMES
             out[t] = q
             if t % 50 == 0:
                 progress(t / n, "inverse kinematics")
