@@ -136,15 +136,23 @@ class Coupling:
     source: str
 
 
-def couplings() -> list[Coupling]:
+def couplings(rhythms: bool = True) -> list[Coupling]:
+    """The joint couplings: the neck's always; with `rhythms`, also the thorax following the lumbar spine
+    (MyoTorso's lumbar rhythm) and each girdle following its shoulder's abduction (scapulohumeral rhythm).
+    The rhythms are how people move on average; a particular person's keypoints show their own (shrugging,
+    bending the thorax alone), so the retargeting frees them by default (#11)."""
     lumbar_fe = (0.255 + 0.231) / (0.204 + 0.185)  # upper (L1/2+L2/3) vs lower (L3/4+L4/5) level fractions
     lumbar_lb = (0.2501 + 0.188) / (0.1811 + 0.2453)
     out = [
+        Coupling("lower_neck_rotation", "lower_neck_lateral_bending", 0.5,
+                 "same-side direction: Cook et al. 2006; magnitude 0.5 is our assumption"),
+    ]  # fmt: skip
+    if not rhythms:
+        return out
+    out += [
         Coupling("thoracic_flexion", "lumbar_flexion", round(lumbar_fe, 3), "MyoTorso lumbar rhythm, flexion"),
         Coupling("thoracic_lateral_bending", "lumbar_lateral_bending", round(lumbar_lb, 3),
                  "MyoTorso lumbar rhythm, lateral bending"),
-        Coupling("lower_neck_rotation", "lower_neck_lateral_bending", 0.5,
-                 "same-side direction: Cook et al. 2006; magnitude 0.5 is our assumption"),
     ]  # fmt: skip
     for side in SIDES:
         out.append(

@@ -56,7 +56,10 @@ class EmfantEmbodiment(Embodiment):
         skin = int(o["skin_sensors"])
         if skin < 0 or skin > 50000:
             raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
-        self.kinematic: InfantModel = build_model(calibration, muscles=False)
+        self.rhythms = o["rhythms"]
+        if not isinstance(self.rhythms, bool):
+            raise InputError(f"option rhythms must be true or false, got {self.rhythms!r}")
+        self.kinematic: InfantModel = build_model(calibration, muscles=False, rhythms=self.rhythms)
         self._base_ranges = self.kinematic.lengthranges
 
     # -- retargeting ---------------------------------------------------------------------------------------
@@ -81,7 +84,8 @@ class EmfantEmbodiment(Embodiment):
             floor = self._auto_floor(ik.qpos)
         engine = o["tracker"] == "engine"
         sim = build_model(self.calibration, muscles=bool(o["muscles"]), floor_z=float(floor),
-                          lengthranges=self.kinematic.lengthranges, shoulder_drop=drop, pd_actuators=engine)  # fmt: skip
+                          lengthranges=self.kinematic.lengthranges, shoulder_drop=drop, pd_actuators=engine,
+                          rhythms=self.rhythms)  # fmt: skip
         apply_offsets(sim, offsets)
         rate = float(o["output_rate_hz"] or motion.fps)
         rate = min(rate, 1000.0)
@@ -167,7 +171,7 @@ class EmfantEmbodiment(Embodiment):
         if abs(drop) <= 0.002:
             drop = 0.0
         # a fresh body every time, so a second retarget does not stack offsets (length ranges change with the drop)
-        self.kinematic = build_model(self.calibration, muscles=False, shoulder_drop=drop,
+        self.kinematic = build_model(self.calibration, muscles=False, shoulder_drop=drop, rhythms=self.rhythms,
                                      lengthranges=self._base_ranges if drop == 0.0 else None)  # fmt: skip
         stride = max(1, len(pos) // 300)
         first = KeypointIK(self.kinematic).solve(pos[::stride], weights[::stride], iterations=8)

@@ -31,6 +31,10 @@ MANIFEST = Manifest(
         "pd_damping_ratio": 1.0,
         "reference_lowpass_hz": None,  # zero-phase low-pass of the IK trajectory before tracking (None = off)
         "ik_iterations": 12,
+        # couple the thorax to the lumbar spine and each shoulder girdle to its arm's abduction (EMFANT's
+        # rhythms: how people move on average); false (default) lets a person's own shrugs and thoracic bends
+        # through (#11)
+        "rhythms": False,
         "register_landmarks": True,  # fit shoulder height and face/foot keypoint sites to the data first
         "floor_height_m": None,  # None = just below the lowest body point over the whole IK trajectory
         "vision_size": 64,  # pixels per side of each eye image

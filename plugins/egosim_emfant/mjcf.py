@@ -41,6 +41,7 @@ def build_mjcf(
     lengthranges: Mapping[str, tuple[float, float]] | None = None,
     floor_z: float = 0.0,
     pd_actuators: bool = False,
+    rhythms: bool = True,
 ) -> str:
     root = ET.Element("mujoco", model="emfant_infant")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
@@ -120,7 +121,7 @@ def build_mjcf(
                 ET.SubElement(contact, "exclude", body1=sa, body2=sb)
 
     equality = ET.SubElement(root, "equality")
-    for c in couplings():
+    for c in couplings(rhythms):
         ET.SubElement(equality, "joint", name=f"couple_{c.dependent}", joint1=c.dependent, joint2=c.master,
                       polycoef=_f(0, c.coef, 0, 0, 0), solref="0.005 1", solimp="0.95 0.99 0.001")  # fmt: skip
 

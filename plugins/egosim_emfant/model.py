@@ -68,17 +68,19 @@ def build_model(
     lengthranges: dict[str, tuple[float, float]] | None = None,
     shoulder_drop: float = 0.0,
     pd_actuators: bool = False,
+    rhythms: bool = True,
 ) -> InfantModel:
     """Compile the infant. The floor is static geometry (MuJoCo does not move world geoms at run time), so a
     model for a session is compiled with its floor height; pass the `lengthranges` of an earlier build to skip
-    resampling them."""
+    resampling them. `rhythms`: couple the thorax to the lumbar spine and each girdle to its shoulder
+    (`anatomy.couplings`)."""
     layout = build_layout(cal, body_mass(cal), shoulder_drop)
     ranges = lengthranges
     if ranges is None:
-        bare = mujoco.MjModel.from_xml_string(build_mjcf(layout, cal.age_months, muscles=False))
+        bare = mujoco.MjModel.from_xml_string(build_mjcf(layout, cal.age_months, muscles=False, rhythms=rhythms))
         ranges = sample_lengthranges(bare)
     xml = build_mjcf(layout, cal.age_months, muscles=muscles, tendons=tendons, lengthranges=ranges, floor_z=floor_z,
-                     pd_actuators=pd_actuators)  # fmt: skip
+                     pd_actuators=pd_actuators, rhythms=rhythms)  # fmt: skip
     model = mujoco.MjModel.from_xml_string(xml)
     names = [j.name for j in all_joints(cal.age_months)]
     # model order of hinges is body order; keep that so arrays line up with qpos
@@ -87,7 +89,7 @@ def build_model(
     dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
     sites = np.array([model.site(f"kp_{n}").id for n in BODY_25])
     idx = {n: i for i, n in enumerate(order)}
-    master_of = {idx[c.dependent]: (idx[c.master], c.coef) for c in couplings()}
+    master_of = {idx[c.dependent]: (idx[c.master], c.coef) for c in couplings(rhythms)}
     tendon_names = [f"{side}_{spec.name}" for side, spec in all_muscles()] if tendons else []
     pd = np.array([model.actuator(f"pd_{n}").id for n in order]) if pd_actuators else None
     root = (

@@ -149,6 +149,21 @@ def test_compiles_and_steps_without_warnings_at_every_age(age):
     assert {0.0: 3.25, 12.0: 9.25, 24.0: 11.85}[age] == pytest.approx(total, rel=0.01)
 
 
+def test_rhythms_couple_thorax_and_girdles_only_when_asked():
+    """Without the rhythms (the retargeting default) the thorax and both girdles are joints of their own; the
+    neck's coupling stays."""
+    cal = BodyCalibration.for_age(6)
+    free = build_model(cal, muscles=False, rhythms=False)
+    coupled = build_model(cal, muscles=False, rhythms=True)
+    assert free.model.neq == 1 and coupled.model.neq == 5
+    assert len(free.independent) == len(coupled.independent) + 4 == 36
+    names = [free.joint_names[i] for i in free.independent]
+    assert {"thoracic_flexion", "r_girdle_elevation", "l_girdle_elevation"} <= set(names)
+    from egosim_emfant.manifest import MANIFEST
+
+    assert MANIFEST.default_options["rhythms"] is False
+
+
 def test_couplings_hold_in_the_dynamics(infant):
     m = infant.model
     d = mujoco.MjData(m)
