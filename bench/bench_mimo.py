@@ -349,11 +349,11 @@ def main(argv: list[str] | None = None) -> int:
         say("Skipped (--no-replay).")
     else:
         rep = e["report"]
-        timing = rep.get("embodiment_details", {}).get("replay_seconds", {})
+        timing = rep["timings"]
         say(f"`egosim.pipeline.run_retarget` wall time **{e['seconds']:.1f} s** (target ≤ 30 s on 2 cores); "
             f"retarget_seconds {rep['retarget_seconds']:.2f} s; streams.mcap {e['mcap_mb']:.1f} MB.")  # fmt: skip
         say("")
-        say("| replay step | seconds |")
+        say("| step (report.json `timings`) | seconds |")
         say("|---|---|")
         for k, v in timing.items():
             say(f"| {k} | {v:.2f} |")

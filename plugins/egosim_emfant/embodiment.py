@@ -123,6 +123,12 @@ class EmfantEmbodiment(Embodiment):
             "ik_residual_mm": _round(np.nanmean(ik.residual_mm)),
             "ik_keypoint_mae_mm": _round(ik_err),
             "dynamics_seconds": round(dyn_seconds, 3),
+            # parts of the report's "retarget" step
+            "timings": {
+                "ik": round(ik_seconds, 4),
+                "sim_build": round(t1 - t0 - ik_seconds, 4),
+                "dynamics": round(dyn_seconds, 4),
+            },
             "sim_steps": rec.steps,
             "sim_timestep_s": float(sim.model.opt.timestep),
             "sim_x_real_time": _round(rec.sim_seconds / max(dyn_seconds, 1e-9)),

@@ -20,6 +20,8 @@ from egosim_emfant.model import InfantModel
 from egosim_emfant.skin import build_skin
 from egosim_emfant.tracking import Recording
 
+MODALITY_ORDER = ("proprioception", "touch", "vestibular", "vision")
+
 
 def write_streams(
     sim: InfantModel,
@@ -48,12 +50,22 @@ def write_streams(
     renderer, vision_every = _vision_setup(m, modalities, options, rec, details)
     muscle_names = [m.actuator(i).name for i in range(sim.n_muscles)]
     active_total = 0
+    spent = dict.fromkeys(("kinematics", *(x for x in MODALITY_ORDER if x in modalities)), 0.0)
+    clock = time.perf_counter()
+
+    def lap(part: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        spent[part] += now - clock
+        clock = now
+
     for i in range(n):
         d.qpos[:] = rec.qpos[i]
         d.qvel[:] = rec.qvel[i]
         mujoco.mj_kinematics(m, d)
         ts = stamps[i]
         sink.write_transforms(ts, ["world"] * len(bodies), bodies, d.xpos[body_ids], d.xquat[body_ids])
+        lap("kinematics")
         if "proprioception" in modalities:
             sink.write_joint_states("/proprioception/joints", ts, sim.joint_names, rec.qpos[i, sim.qpos_adr],
                                     rec.qvel[i, sim.dof_adr], rec.joint_torque[i, sim.dof_adr])  # fmt: skip
@@ -63,6 +75,7 @@ def write_streams(
                 message["force_n"] = _list(rec.actuator_force[i], 4)
                 message["actuators"] = muscle_names
             sink.write_json("/proprioception/muscles", ts, message)
+            lap("proprioception")
         if skin is not None:
             ids, values, totals = skin.touch(m, d, rec.contacts[i], bool(options["self_touch_only"]))
             active_total += len(ids)
@@ -72,21 +85,25 @@ def write_streams(
                 "active_ids": ids.tolist(),
                 "active_force_n": _list(values, 6),
             })  # fmt: skip
+            lap("touch")
         if "vestibular" in modalities:
             acc, gyro = rec.vestibular[i, :3], rec.vestibular[i, 3:6]
             sink.write_json("/vestibular/imu", ts, {"frame_id": "head", "linear_acceleration": _list(acc, 5),
                                                     "angular_velocity": _list(gyro, 5)})  # fmt: skip
+            lap("vestibular")
         if renderer is not None and i % vision_every == 0:
             mujoco.mj_forward(m, d)
             for topic, camera in (("/vision/left", "l_eye"), ("/vision/right", "r_eye")):
                 renderer.update_scene(d, camera=camera)
                 sink.write_image(topic, ts, renderer.render(), camera)
+            lap("vision")
         if i % 50 == 0:
             progress(i / max(n, 1), "streams")
     if skin is not None:
         details["touch_active_sensors_per_sample"] = round(active_total / max(n, 1), 2)
     if renderer is not None:
         renderer.close()
+    details["timings"] = {k: round(v, 4) for k, v in spent.items()}  # parts of the report's "replay" step
     return details
 
 

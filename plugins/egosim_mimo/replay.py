@@ -246,7 +246,7 @@ class Replayer:
         details: dict[str, Any] = {
             "floor_height_m": self.floor_height,
             "mass_kg": round(float(m.body_subtreemass[m.body("hip").id]), 4),
-            "replay_seconds": {k: round(v, 3) for k, v in timing.items()},
+            "timings": {k: round(v, 4) for k, v in timing.items()},  # parts of the report's "replay" step
         }
         if touch is not None:
             details["touch"] = {

@@ -223,6 +223,7 @@ class MimoEmbodiment(Embodiment):
                 "keypoints": noise.keypoints,
             },
             "flagged_frames": int(flagged.sum()),
+            "timings": {"ik": round(ik_seconds, 4)},  # parts of the report's "retarget" step
             **({"contacts": {k: round(v, 4) for k, v in contact.items()}} if resolver is not None else {}),
         }
         return Retargeted(

@@ -234,6 +234,12 @@ class Replayer:
             "tracking_error_deg_mean": float(tracking.mean()) if n else 0.0,
             "tracking_error_deg_max": float(tracking.max()) if n else 0.0,
             "simulation_seconds": round(t_sim, 3),
+            # parts of the report's "replay" step
+            "timings": {
+                "simulation": round(t_sim, 4),
+                **({"touch": round(t_skin, 4)} if skin is not None else {}),
+                **({"vision": round(t_vis, 4)} if cams is not None and "vision" in want else {}),
+            },
         }
         if skin is not None:
             details.update({

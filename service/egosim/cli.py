@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -103,7 +104,9 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     from egosim.cleaning import CleaningOptions
     from egosim.pipeline import parse_frames, run_retarget, top_level
 
+    started = time.perf_counter()
     session = _read(args)
+    import_seconds = time.perf_counter() - started
     modalities = [m.strip() for m in args.modalities.split(",") if m.strip()] if args.modalities else None
     report = run_retarget(
         session,
@@ -115,6 +118,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         age_months=args.age_months,
         cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
         progress=_progress_printer(sys.stderr.isatty() and not args.json),
+        import_seconds=import_seconds,
     )
     _print_json(top_level(report))
     return 0

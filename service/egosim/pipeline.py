@@ -28,6 +28,7 @@ from egosim.metrics import evaluate
 from egosim.plugin import MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
 from egosim.streams import McapSink
+from egosim.timings import Stopwatch
 
 ProgressFn = Callable[[float, str], None]
 
@@ -99,7 +100,7 @@ def _json_safe(value: Any) -> Any:
 def top_level(report: Mapping[str, Any]) -> dict[str, Any]:
     """The numbers the CLI prints on its last line."""
     keys = ("embodiment", "frames", "mae_position_mm", "mae_orientation_deg", "mae_velocity_deg_per_step",
-            "position_scale", "retarget_seconds", "frames_per_second")
+            "position_scale", "retarget_seconds", "frames_per_second", "timings")
     return {k: report[k] for k in keys if k in report}
 
 
@@ -121,8 +122,11 @@ def run_retarget(
     age_months: float | None = None,
     cleaning: CleaningOptions | None = None,
     progress: ProgressFn = _quiet,
+    import_seconds: float | None = None,
 ) -> dict[str, Any]:
-    """Run one job and return its report (also written to `out_dir/report.json`)."""
+    """Run one job and return its report (also written to `out_dir/report.json`). `import_seconds`: how long
+    the caller took to read the input, so the report's `timings` cover the whole job."""
+    watch = Stopwatch({"import": import_seconds} if import_seconds is not None else None)
     if isinstance(session, Session2D):
         raise InputError(
             "retarget needs 3D keypoints but this is a 2D session; triangulate it first "
@@ -142,10 +146,13 @@ def run_retarget(
     out.mkdir(parents=True, exist_ok=True)
 
     progress(0.0, "cleaning")
-    cleaned, cleaning_report = clean(session, cleaning)
-    calibration = calibrate(cleaned, age_months, min_confidence=METRIC_MIN_CONFIDENCE)
-    runtime = registry.load(embodiment)
-    body = runtime(calibration, options)
+    with watch.step("cleaning"):
+        cleaned, cleaning_report = clean(session, cleaning)
+    with watch.step("calibration"):
+        calibration = calibrate(cleaned, age_months, min_confidence=METRIC_MIN_CONFIDENCE)
+    with watch.step("model_build"):
+        runtime = registry.load(embodiment)
+        body = runtime(calibration, options)
     try:
         motion = Motion(
             positions=cleaned.positions,
@@ -157,19 +164,28 @@ def run_retarget(
         )
         progress(0.05, "retargeting")
         started = time.perf_counter()
-        retargeted = body.retarget(motion, lambda f, m="": progress(0.05 + 0.45 * f, m or "retargeting"))
+        with watch.step("retarget"):
+            retargeted = body.retarget(motion, lambda f, m="": progress(0.05 + 0.45 * f, m or "retargeting"))
         retarget_seconds = time.perf_counter() - started
         expected = (session.n_frames, session.n_keypoints, 3)
         if retargeted.keypoints.shape != expected:
             raise RuntimeError(f"plugin {embodiment!r} returned keypoints of shape {retargeted.keypoints.shape}, expected {expected}")
 
-        accuracy = evaluate(
-            session.positions,
-            retargeted.keypoints,
-            reference_confidence=session.confidence,
-            min_confidence=METRIC_MIN_CONFIDENCE,
-            scale_to_reference=not manifest.resizable,
-        )
+        with watch.step("metrics"):
+            accuracy = evaluate(
+                session.positions,
+                retargeted.keypoints,
+                reference_confidence=session.confidence,
+                min_confidence=METRIC_MIN_CONFIDENCE,
+                scale_to_reference=not manifest.resizable,
+            )
+            floor = fit_floor(
+                session.positions,
+                session.valid(METRIC_MIN_CONFIDENCE),
+                session.fps,
+                session.names,
+                accuracy.top_level()["per_keypoint_mae_mm"],
+            )
         metadata = {
             "plugin": manifest.name,
             "plugin_version": manifest.version,
@@ -181,11 +197,19 @@ def run_retarget(
         tmp_mcap = out / ".streams.mcap.tmp"
         progress(0.5, "replaying")
         with McapSink(tmp_mcap, metadata) as sink:
-            _write_keypoints(sink, session, retargeted)
-            replay_details = body.replay(retargeted, chosen, sink, lambda f, m="": progress(0.5 + 0.45 * f, m or "replaying"))
+            with watch.step("keypoint_streams"):
+                _write_keypoints(sink, session, retargeted)
+            with watch.step("replay"):
+                replay_details = body.replay(
+                    retargeted, chosen, sink, lambda f, m="": progress(0.5 + 0.45 * f, m or "replaying")
+                )
             counts = dict(sink.counts)
+            closing = time.perf_counter()
+        watch.steps["mcap_close"] = time.perf_counter() - closing  # flushing the file and its index
     finally:
         body.close()
+    watch.split("retarget", retargeted.details.get("timings"))
+    watch.split("replay", (replay_details or {}).get("timings"))
 
     report: dict[str, Any] = {
         "embodiment": manifest.name,
@@ -197,13 +221,7 @@ def run_retarget(
         "frames_per_second": session.n_frames / retarget_seconds if retarget_seconds > 0 else None,
         "streams": counts,
         "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
-        "fit_floor": fit_floor(
-            session.positions,
-            session.valid(METRIC_MIN_CONFIDENCE),
-            session.fps,
-            session.names,
-            accuracy.top_level()["per_keypoint_mae_mm"],
-        ),
+        "fit_floor": floor,
         "modalities": chosen,
         "fps": session.fps,
         "source_format": session.source_format,
@@ -212,7 +230,11 @@ def run_retarget(
         "embodiment_details": {**retargeted.details, **(replay_details or {})},
         "options": dict(body.options),
     }
-    report = _json_safe(report)
+    # the report is written last: its own serialisation and the renames count as "write"
+    with watch.step("write"):
+        report = _json_safe(report)
+        json.dumps(report, allow_nan=False)
+    report["timings"] = watch.report()
     tmp_report = out / ".report.json.tmp"
     tmp_report.write_text(json.dumps(report, indent=2, allow_nan=False))
     os.replace(tmp_mcap, out / "streams.mcap")

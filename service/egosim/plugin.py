@@ -14,6 +14,10 @@ The manifest names its runtime class as ``"package.module:Class"``; egosim impor
    own keypoints (`Retargeted`);
 3. ``replay(retargeted, modalities, sink, progress)`` simulates the first-person streams into ``sink``.
 
+Both may report where their time went as ``{"timings": {part: seconds}}`` in `Retargeted.details` and in the
+dict ``replay`` returns (e.g. ``{"ik": 1.2, "dynamics": 3.4}``, ``{"vision": 2.1, "touch": 0.4}``): the report's
+`timings` then show ``retarget:ik``, ``replay:vision``, … instead of one number per step (`egosim.timings`).
+
 The pipeline (`egosim.pipeline`) does everything around it: import, cleaning, calibration, metrics, report.json,
 the keypoint topics and the MCAP file. Third-party plugins run the conformance suite with one import
 (`egosim.testing.conformance`).

@@ -48,6 +48,10 @@ def test_report_and_streams(shrunk, tmp_path):
     assert report["mae_position_mm"] == pytest.approx(0.0, abs=1e-6)
     assert set(report["fit_floor"]["per_keypoint"]) == set(report["per_keypoint_mae_mm"])
     assert report["fit_floor"]["model_limited"] == []  # a perfect fit is limited by nothing
+    timings = report["timings"]
+    assert {"cleaning", "calibration", "model_build", "metrics", "write", "total"} <= set(timings)
+    assert any(k.startswith("retarget") for k in timings) and any(k.startswith("replay") for k in timings)
+    assert sum(v for k, v in timings.items() if k != "total") == pytest.approx(timings["total"], rel=0.05)
     assert report["streams"] == {"/keypoints/input": 30, "/keypoints/retargeted": 30, "/proprioception/joints": 30, "/tf": 30}
     assert read_topics(tmp_path / "streams.mcap") == report["streams"]
     assert json.loads((tmp_path / "report.json").read_text())["embodiment_details"] == {"iterations": 1, "replayed": True}

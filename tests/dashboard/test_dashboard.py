@@ -122,6 +122,13 @@ def test_upload_run_a_job_and_read_its_report(served, page, session_file, stick_
     assert per_keypoint.keys() == report["per_keypoint_mae_mm"].keys()
     for name, value in report["per_keypoint_mae_mm"].items():
         assert_shows(per_keypoint[name], value, abs_tol=5e-3)
+    limited = page.eval("Object.fromEntries([...document.querySelectorAll('[data-limited]')]"
+                        ".map(k => [k.dataset.limited, k.innerText]))")
+    assert limited == {k: v["limited_by"] for k, v in report["fit_floor"]["per_keypoint"].items()}
+    timings = page.eval("Object.fromEntries([...document.querySelectorAll('[data-timing]')]"
+                        ".map(t => [t.dataset.timing, t.innerText]))")
+    assert timings.keys() == report["timings"].keys()
+    assert_shows(timings["total"], report["timings"]["total"], abs_tol=5e-4)
     flags = page.eval("Object.fromEntries([...document.querySelectorAll('[data-flag]')].map(f => [f.dataset.flag, f.innerText]))")
     assert flags["flagged_frames"] == str(report["quality"]["flagged_frames"])
     topics = page.eval("Object.fromEntries([...document.querySelectorAll('[data-topic]')].map(t => [t.dataset.topic, t.innerText]))")

@@ -204,12 +204,14 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
         session_path = ctx.storage.session_path(record.storage_key)
     registry.get(embodiment)  # InputError naming the available ones if it vanished since the job was created
     run.progress(0.0, "loading session")
+    started = time.perf_counter()
     session = load_session(session_path)
+    import_seconds = time.perf_counter() - started
     if age_months is None:
         age_months = session.subject.age_months
     return run_retarget(
         session, embodiment, workspace, modalities=modalities, frames=frames, options=options,
-        age_months=age_months, progress=run.progress,
+        age_months=age_months, progress=run.progress, import_seconds=import_seconds,
     )
 
 

@@ -110,16 +110,32 @@ function reportSections(report) {
 
   const perKeypoint = Object.entries(report.per_keypoint_mae_mm || {}).sort((a, b) => (b[1] ?? -1) - (a[1] ?? -1));
   const worst = Math.max(1e-9, ...perKeypoint.map(([, v]) => v || 0));
+  const floors = (report.fit_floor || {}).per_keypoint || {};
   const keypointSection = h("section", { class: "card", "aria-labelledby": "keypoints-heading", id: "per-keypoint" },
     h("h2", { id: "keypoints-heading" }, "Per-keypoint position error"),
+    h("p", { class: "hint" }, "Noise floor: what the data's own noise explains (jitter, body parts changing " +
+      "length); limited by \u201cmodel\u201d where the error exceeds it by more than " +
+      `${num((report.fit_floor || {}).margin_mm ?? 2, 1)} mm.`),
     table("Mean absolute position error per keypoint, largest first", [
       { label: "Keypoint", header: true, value: ([name]) => name },
       { label: "MAE (mm)", numeric: true, value: ([name, v]) => h("span", { "data-keypoint": name }, num(v, 2)) },
+      { label: "Noise floor (mm)", numeric: true, value: ([name]) =>
+          h("span", { "data-floor": name }, floors[name] ? num(floors[name].floor_mm, 2) : "–") },
+      { label: "Limited by", value: ([name]) => h("span", { "data-limited": name,
+          class: floors[name]?.limited_by === "model" ? "flagged" : "" }, floors[name]?.limited_by || "–") },
       { label: "", value: ([, v]) => h("span", { class: "bar", "aria-hidden": "true" },
           h("span", { class: "bar-fill", style: { width: `${Math.round(100 * (v || 0) / worst)}%` } })) },
     ], perKeypoint, { empty: "The report has no per-keypoint errors." }));
 
-  return [metricCards, h("div", { class: "two-col" }, qualitySection, streamSection), keypointSection];
+  const timings = Object.entries(report.timings || {});
+  const timingSection = h("section", { class: "card", "aria-labelledby": "timings-heading", id: "timings" },
+    h("h2", { id: "timings-heading" }, "Time per step"),
+    table("Seconds per step of the job; the steps add up to the total", [
+      { label: "Step", header: true, value: ([step]) => h("code", {}, step) },
+      { label: "Seconds", numeric: true, value: ([step, v]) => h("span", { "data-timing": step }, num(v, 3)) },
+    ], timings, { empty: "The report has no timings." }));
+
+  return [metricCards, h("div", { class: "two-col" }, qualitySection, streamSection), keypointSection, timingSection];
 }
 
 function artifactSection(ctx, job, artifacts) {
