@@ -20,6 +20,8 @@ from egosim_emfant.model import InfantModel
 MIN_KEYPOINTS = 3
 #: Largest angle change (rad) of any joint in one IK step.
 MAX_STEP_RAD = 0.35
+#: A frame's iterations stop when an accepted step moves no keypoint site more than this (m), as MIMo's IK.
+TOLERANCE_M = 1e-4
 #: A frame is refitted from a cold start when its residual exceeds both of these (the running mean over about
 #: RECENT_FRAMES frames × RETRY_FACTOR, and RETRY_FLOOR_M), as MIMo's IK does.
 RETRY_FLOOR_M = 0.002
@@ -107,7 +109,7 @@ class KeypointIK:
                 cost, err = new_cost, new_err
                 lam = max(lam / 3.0, 1e-6)
                 fresh = True
-                if np.max(np.abs(dz)) < 1e-6:
+                if np.max(np.abs(JB @ dz)) < TOLERANCE_M:  # no keypoint moved more than this: converged
                     break
             else:
                 lam *= 5.0

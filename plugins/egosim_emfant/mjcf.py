@@ -74,7 +74,9 @@ def build_mjcf(
         support = ET.SubElement(world, "body", name="support", mocap="true", pos=_f(0, 0, -5.0))
         ET.SubElement(support, "geom", name="support", type="box", size=_f(1.0, 1.0, 0.3), pos=_f(0, 0, -0.3), mass="0",
                       material="floor", **FLOOR)  # fmt: skip
-    ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.05", pos=_f(0, 0, floor_z), material="floor",
+    # 10 m × 10 m as drawn (a plane collides everywhere whatever its size): an infinite plane cost software GL
+    # 4× the rest of an eye image (6.3 → 1.6 ms per 64×64 image)
+    ET.SubElement(world, "geom", name="floor", type="plane", size="5 5 0.05", pos=_f(0, 0, floor_z), material="floor",
                   **FLOOR)  # fmt: skip
 
     joints_by_body: dict[str, list] = {}

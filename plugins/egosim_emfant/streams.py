@@ -92,7 +92,9 @@ def write_streams(
                                                     "angular_velocity": _list(gyro, 5)})  # fmt: skip
             lap("vestibular")
         if renderer is not None and i % vision_every == 0:
-            mujoco.mj_forward(m, d)
+            # the eyes need the cameras and lights placed, not the whole forward dynamics of 162 muscles
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_camlight(m, d)
             for topic, camera in (("/vision/left", "l_eye"), ("/vision/right", "r_eye")):
                 renderer.update_scene(d, camera=camera)
                 sink.write_image(topic, ts, renderer.render(), camera)
