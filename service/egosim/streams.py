@@ -79,9 +79,13 @@ def stamp(log_time_ns: int) -> dict[str, int]:
 
 
 def _floats(values: np.ndarray | Sequence[float]) -> list[float | None]:
-    """JSON has no NaN: missing values become null."""
+    """JSON has no NaN: missing values become null. Rounded by numpy in one call (per-value rounding in Python
+    cost more than the simulation for long sessions)."""
     arr = np.asarray(values, dtype=np.float64).ravel()
-    return [None if not np.isfinite(v) else round(float(v), 7) for v in arr]
+    out: list[float | None] = np.round(arr, 7).tolist()
+    for i in np.flatnonzero(~np.isfinite(arr)):
+        out[i] = None
+    return out
 
 
 class McapSink:
@@ -140,17 +144,17 @@ class McapSink:
         topic: str = "/tf",
     ) -> None:
         ts = stamp(log_time_ns)
-        t = np.asarray(translations, dtype=np.float64)
-        q = np.asarray(quaternions_wxyz, dtype=np.float64)
+        t = np.asarray(translations, dtype=np.float64).tolist()
+        q = np.asarray(quaternions_wxyz, dtype=np.float64).tolist()
         transforms = [
             {
                 "timestamp": ts,
                 "parent_frame_id": parent,
                 "child_frame_id": child,
-                "translation": {"x": float(t[i, 0]), "y": float(t[i, 1]), "z": float(t[i, 2])},
-                "rotation": {"x": float(q[i, 1]), "y": float(q[i, 2]), "z": float(q[i, 3]), "w": float(q[i, 0])},
+                "translation": {"x": tr[0], "y": tr[1], "z": tr[2]},
+                "rotation": {"x": ro[1], "y": ro[2], "z": ro[3], "w": ro[0]},
             }
-            for i, (parent, child) in enumerate(zip(parents, children, strict=True))
+            for parent, child, tr, ro in zip(parents, children, t, q, strict=True)
         ]
         self.write_json(topic, log_time_ns, {"transforms": transforms}, "foxglove.FrameTransforms")
 
@@ -189,11 +193,13 @@ class McapSink:
     def write_points(self, topic: str, log_time_ns: int, names: Sequence[str], points: np.ndarray) -> None:
         """Named 3D points (keypoints), metres, world frame; missing points are null."""
         pts = np.asarray(points, dtype=np.float64)
+        seen = np.isfinite(pts).all(axis=-1)
+        rows = np.round(np.where(seen[:, None], pts, 0.0), 7).tolist()
         message = {
             "timestamp": stamp(log_time_ns),
             "frame_id": "world",
             "names": list(names),
-            "points": [_floats(p) if np.isfinite(p).all() else None for p in pts],
+            "points": [row if ok else None for row, ok in zip(rows, seen.tolist(), strict=True)],
         }
         self.write_json(topic, log_time_ns, message, "egosim.Keypoints")
 
