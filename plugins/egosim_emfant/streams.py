@@ -142,4 +142,5 @@ def _renderer(m: mujoco.MjModel, size: int) -> mujoco.Renderer:
 
 
 def _list(values: np.ndarray, digits: int) -> list[float]:
-    return [round(float(v), digits) for v in np.asarray(values).ravel()]
+    """Rounded by numpy in one call: per-value rounding in Python cost seconds over 162 muscles × 2,900 frames."""
+    return np.round(np.asarray(values, dtype=np.float64).ravel(), digits).tolist()
