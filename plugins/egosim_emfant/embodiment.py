@@ -10,6 +10,8 @@ import mujoco
 import numpy as np
 from egosim.calibration import BodyCalibration
 from egosim.errors import InputError
+from egosim.keypoints import BODY_25
+from egosim.plausibility import still_frames
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 
 from egosim_emfant.demo_motion import lowest_point
@@ -18,7 +20,7 @@ from egosim_emfant.manifest import MANIFEST
 from egosim_emfant.model import InfantModel, build_model
 from egosim_emfant.registration import apply_offsets, shoulder_drop, site_offsets
 from egosim_emfant.streams import write_streams
-from egosim_emfant.tracking import ROOT_ASSIST, PDTracker, smooth_reference
+from egosim_emfant.tracking import ROOT_ASSIST, PDTracker, Recording, smooth_reference
 from egosim_emfant.tracking_engine import ENGINE_ROOT_ASSIST, EngineTracker
 
 TRACKERS = ("engine", "python")
@@ -165,6 +167,7 @@ class EmfantEmbodiment(Embodiment):
                 "sim": sim,
                 "recording": rec,
                 "timestamps": np.asarray(motion.timestamps, dtype=np.float64),
+                "fps": float(motion.fps),
                 "ik_qpos": ik.qpos,
                 "shoulder_drop": drop,
                 "site_offsets": offsets,
@@ -213,8 +216,35 @@ class EmfantEmbodiment(Embodiment):
         self, retargeted: Retargeted, modalities: Sequence[str], sink: StreamSink, progress: Progress = no_progress
     ) -> dict[str, Any]:
         state = retargeted.state
-        return write_streams(state["sim"], state["recording"], float(state["timestamps"][0]), modalities, sink,
-                             self.options, progress)  # fmt: skip
+        details = write_streams(state["sim"], state["recording"], float(state["timestamps"][0]), modalities, sink,
+                                self.options, progress)  # fmt: skip
+        details["plausibility"] = _plausibility(state["sim"], state["recording"], float(state["fps"]))
+        return details
+
+
+def _plausibility(sim: InfantModel, rec: Recording, fps: float) -> dict[str, float | None]:
+    """CONTRACT §13's quantities the simulation has: the helper force on the root, the largest frame-to-frame
+    muscle-length change, and from the logged solver contacts the support and self-contact forces."""
+    m = sim.model
+    weight = float(m.body_subtreemass[0]) * -float(m.opt.gravity[2])
+    out: dict[str, float | None] = {"helper_force_bw": _round(rec.root_residual_body_weights)}
+    if len(rec.tendon_length) > 1:
+        out["muscle_length_jump_mm"] = _round(float(np.abs(np.diff(rec.tendon_length, axis=0)).max()) * 1000)
+    if rec.contacts:
+        support, touch = np.zeros(len(rec.contacts)), np.zeros(len(rec.contacts))
+        for i, c in enumerate(rec.contacts):
+            if not len(c):
+                continue
+            b1, b2 = m.geom_bodyid[c[:, 0].astype(int)], m.geom_bodyid[c[:, 1].astype(int)]
+            ground = (b1 == 0) | (b2 == 0)
+            up = np.where(b1 == 0, c[:, 7], -c[:, 7])  # the normal (geom1 → geom2) z: force on the body
+            support[i] = float(np.sum(c[ground, 9] * up[ground]))
+            touch[i] = float(np.sum(c[~ground, 9]))
+        frame = np.clip(np.round(rec.out_times * fps).astype(int), 0, len(rec.frame_keypoints) - 1)
+        still = still_frames(rec.frame_keypoints, BODY_25, fps)[frame]
+        out["support_fraction"] = _round(float(np.median(support[still])) / weight) if still.any() else None
+        out["max_self_touch_force_bw"] = _round(float(touch.max()) / weight)
+    return out
 
 
 def _round(value: float, digits: int = 4) -> float | None:

@@ -16,13 +16,15 @@ from typing import Any
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from egosim.keypoints import BODY_25  # noqa: E402
+from egosim.plausibility import still_frames  # noqa: E402
 from egosim.plugin import Progress, Retargeted, StreamSink, no_progress  # noqa: E402
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
 from egosim_mimo.geometry import lowest_point  # noqa: E402
 from egosim_mimo.ik import LIMIT_MARGIN  # noqa: E402
 from egosim_mimo.model import BodyModel  # noqa: E402
-from egosim_mimo.touch import TouchSensors  # noqa: E402
+from egosim_mimo.touch import TouchSensors, contact_loads  # noqa: E402
 
 NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 #: Sensors whose force magnitude is below this (N) are left out of /touch/active.
@@ -146,6 +148,7 @@ class Replayer:
         flags = int(m.opt.disableflags)
         peak_touch = 0.0
         frames_with_touch = 0
+        loads = np.full((n, 2), np.nan)  # per frame: support force up, self-contact force (N)
         for t in range(n):
             t_ns = int(round(timestamps[t] * 1e9))
             clock = time.perf_counter()
@@ -209,6 +212,7 @@ class Replayer:
             if touch is not None:
                 clock = time.perf_counter()
                 forces, applied = touch.process(d, bool(opt["self_touch_only"]))
+                loads[t] = contact_loads(m, d)
                 magnitude = np.linalg.norm(forces, axis=1)
                 active = np.flatnonzero(magnitude > TOUCH_ACTIVE_N)
                 totals = touch.totals(forces)
@@ -243,7 +247,20 @@ class Replayer:
         if renderer is not None:
             renderer.close()
         progress(1.0, "replayed")
+        weight = float(m.body_subtreemass[m.body("hip").id]) * 9.81
+        still = still_frames(retargeted.keypoints, BODY_25, 1.0 / dt)
         details: dict[str, Any] = {
+            "plausibility": {
+                "helper_force_bw": 0.0,  # a kinematic replay: nothing holds the body but its keypoints
+                **(
+                    {
+                        "support_fraction": float(np.median(loads[still, 0]) / weight) if still.any() else None,
+                        "max_self_touch_force_bw": float(np.nanmax(loads[:, 1]) / weight) if n else None,
+                    }
+                    if touch is not None
+                    else {}
+                ),
+            },
             "floor_height_m": self.floor_height,
             "mass_kg": round(float(m.body_subtreemass[m.body("hip").id]), 4),
             "timings": {k: round(v, 4) for k, v in timing.items()},  # parts of the report's "replay" step

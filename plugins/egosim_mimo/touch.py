@@ -247,3 +247,21 @@ class TouchSensors:
             bs.name: float(np.linalg.norm(forces[bs.offset : bs.offset + len(bs.points)].sum(0)))
             for bs in self.bodies.values()
         }
+
+
+def contact_loads(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[float, float]:
+    """(upward force of the support on the body, total self-contact force) in N for the current `d.contact`,
+    through the same linear skin model as the touch sensors (report `plausibility`)."""
+    support = self_touch = 0.0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        force = SKIN_STIFFNESS_N_PER_M * max(-c.dist, 0.0)
+        if force < MIN_NORMAL_FORCE:
+            continue
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        if b1 == 0 or b2 == 0:
+            normal = c.frame[:3]  # from geom1 to geom2: the force on geom2 is along it
+            support += force * float(normal[2] if b1 == 0 else -normal[2])
+        else:
+            self_touch += force
+    return support, self_touch

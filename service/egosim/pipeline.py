@@ -25,6 +25,7 @@ from egosim.cleaning import CleaningOptions, clean
 from egosim.errors import InputError
 from egosim.fit_floor import fit_floor
 from egosim.metrics import evaluate
+from egosim.plausibility import plausibility
 from egosim.plugin import MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
 from egosim.streams import McapSink
@@ -38,6 +39,8 @@ FLAG_ERROR_RATIO = 3.0
 FLAG_ERROR_FLOOR_MM = 10.0
 #: Keypoints with confidence at or below this are ignored by the metrics (gap-filled samples sit below it).
 METRIC_MIN_CONFIDENCE = 0.1
+#: The topic whose head accelerometer `egosim.plausibility` checks at rest (CONTRACT §7).
+VESTIBULAR_TOPIC = "/vestibular/imu"
 
 
 def _quiet(fraction: float, message: str = "") -> None:
@@ -196,7 +199,7 @@ def run_retarget(
         }
         tmp_mcap = out / ".streams.mcap.tmp"
         progress(0.5, "replaying")
-        with McapSink(tmp_mcap, metadata) as sink:
+        with McapSink(tmp_mcap, metadata, keep=(VESTIBULAR_TOPIC,)) as sink:
             with watch.step("keypoint_streams"):
                 _write_keypoints(sink, session, retargeted)
             with watch.step("replay"):
@@ -208,6 +211,22 @@ def run_retarget(
         watch.steps["mcap_close"] = time.perf_counter() - closing  # flushing the file and its index
     finally:
         body.close()
+    with watch.step("plausibility"):
+        imu = [
+            (t_ns / 1e9, message.get("linear_acceleration", ()))
+            for t_ns, message in sink.kept[VESTIBULAR_TOPIC]
+            if len(message.get("linear_acceleration", ())) == 3
+        ]
+        physical = plausibility(
+            session.positions,
+            session.valid(METRIC_MIN_CONFIDENCE),
+            retargeted.keypoints,
+            session.names,
+            session.fps,
+            session.timestamps - session.timestamps[0],
+            imu,
+            (replay_details or {}).get("plausibility"),
+        )
     watch.split("retarget", retargeted.details.get("timings"))
     watch.split("replay", (replay_details or {}).get("timings"))
 
@@ -222,6 +241,7 @@ def run_retarget(
         "streams": counts,
         "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
         "fit_floor": floor,
+        "plausibility": physical,
         "modalities": chosen,
         "fps": session.fps,
         "source_format": session.source_format,

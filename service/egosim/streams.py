@@ -91,8 +91,13 @@ def _floats(values: np.ndarray | Sequence[float]) -> list[float | None]:
 class McapSink:
     """Writes one job's streams into an MCAP file (zstd chunks, indexed)."""
 
-    def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], metadata: Mapping[str, Any] | None = None, keep: Sequence[str] = ()
+    ) -> None:
+        """`keep`: topics whose JSON messages are also kept in `kept[topic]` as (log time ns, message), for the
+        pipeline's own checks of what a plugin wrote (the vestibular stream for `egosim.plausibility`)."""
         self.path = Path(path)
+        self.kept: dict[str, list[tuple[int, Mapping[str, Any]]]] = {t: [] for t in keep}
         self._fh: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="egosim")
@@ -133,6 +138,8 @@ class McapSink:
         data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
         self._writer.add_message(channel, log_time=int(log_time_ns), data=data, publish_time=int(log_time_ns))
         self.counts[topic] += 1
+        if topic in self.kept:
+            self.kept[topic].append((int(log_time_ns), message))
 
     def write_transforms(
         self,

@@ -48,6 +48,10 @@ def test_report_and_streams(shrunk, tmp_path):
     assert report["mae_position_mm"] == pytest.approx(0.0, abs=1e-6)
     assert set(report["fit_floor"]["per_keypoint"]) == set(report["per_keypoint_mae_mm"])
     assert report["fit_floor"]["model_limited"] == []  # a perfect fit is limited by nothing
+    from egosim.plausibility import KEYS
+
+    assert set(report["plausibility"]) == set(KEYS)
+    assert report["plausibility"]["head_trunk_angle_error_deg"] == pytest.approx(0.0, abs=1e-6)  # a perfect fit
     timings = report["timings"]
     assert {"cleaning", "calibration", "model_build", "metrics", "write", "total"} <= set(timings)
     assert any(k.startswith("retarget") for k in timings) and any(k.startswith("replay") for k in timings)

@@ -70,6 +70,16 @@ def test_topics_and_transforms(replayed):
     assert max(moved) > 0.01  # the body moves, so Foxglove's 3D panel shows it moving
 
 
+def test_plausibility_and_timings_come_with_the_replay(replayed):
+    """CONTRACT §13's quantities MIMo's kinematic replay has, and the parts of its time (`egosim.timings`)."""
+    _, _, details, _, _ = replayed
+    physical = details["plausibility"]
+    assert physical["helper_force_bw"] == 0.0  # kinematic: nothing holds the body up
+    assert physical["max_self_touch_force_bw"] >= 0.0
+    assert physical["support_fraction"] is None or 0.0 <= physical["support_fraction"]
+    assert {"kinematics", "inverse_dynamics", "touch", "write"} <= set(details["timings"])
+
+
 def test_proprioception_and_vestibular_values(replayed):
     emb, retargeted, _, messages, _ = replayed
     joints = messages["/proprioception/joints"][5]
