@@ -12,6 +12,7 @@ from egosim.calibration import BodyCalibration
 from egosim.errors import InputError
 from egosim.keypoints import BODY_25
 from egosim.plausibility import still_frames
+from egosim.spectrum import noise_cutoff_hz
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 
 from egosim_emfant.demo_motion import lowest_point
@@ -101,7 +102,10 @@ class EmfantEmbodiment(Embodiment):
         else:
             tracker = PDTracker(sim, *gains, log_contacts=log_contacts)
         t1 = time.perf_counter()
-        reference = smooth_reference(ik.qpos, motion.fps, o["reference_lowpass_hz"])
+        cutoff = o["reference_lowpass_hz"]
+        if cutoff == "auto":
+            cutoff = noise_cutoff_hz(pos, weights > 0, float(motion.fps)).cutoff_hz
+        reference = smooth_reference(ik.qpos, motion.fps, cutoff)
         reference[:, sim.qpos_adr] = sim.coupled_hinges(np.clip(reference[:, sim.qpos_adr], *sim.hinge_ranges().T))
         support = self._back_heights(reference) if engine and o["root_assist"] == "floor" else None
         run_progress = lambda f, msg="": progress(0.3 + 0.7 * f, msg)  # noqa: E731

@@ -29,7 +29,9 @@ MANIFEST = Manifest(
         "root_limit_body_weights": 0.5,  # "floor": bound per axis on the root force (torque: × trunk length)
         "pd_frequency_hz": 12.0,  # natural frequency of the joint-space PD (inertia-scaled)
         "pd_damping_ratio": 1.0,
-        "reference_lowpass_hz": None,  # zero-phase low-pass of the IK trajectory before tracking (None = off)
+        # zero-phase low-pass of the IK trajectory before tracking: Hz, None = off, or "auto": where the session's
+        # motion falls to its noise (egosim.spectrum), as MIMo's smoothers
+        "reference_lowpass_hz": "auto",
         "ik_iterations": 12,
         # couple the thorax to the lumbar spine and each shoulder girdle to its arm's abduction (EMFANT's
         # rhythms: how people move on average); false (default) lets a person's own shrugs and thoracic bends
