@@ -12,8 +12,8 @@ from egosim.calibration import BodyCalibration
 from egosim.errors import InputError
 from egosim.keypoints import BODY_25
 from egosim.plausibility import still_frames
-from egosim.spectrum import noise_cutoff_hz
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from egosim.spectrum import noise_cutoff_hz
 
 from egosim_emfant.demo_motion import lowest_point
 from egosim_emfant.ik import MIN_KEYPOINTS, KeypointIK
@@ -59,6 +59,9 @@ class EmfantEmbodiment(Embodiment):
         skin = int(o["skin_sensors"])
         if skin < 0 or skin > 50000:
             raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
+        low = o["reference_lowpass_hz"]
+        if not (low is None or low == "auto" or (isinstance(low, (int, float)) and not isinstance(low, bool) and low >= 0)):
+            raise InputError(f"option reference_lowpass_hz must be \"auto\", a cutoff in Hz (≥ 0) or null, got {low!r}")
         self.rhythms = o["rhythms"]
         if not isinstance(self.rhythms, bool):
             raise InputError(f"option rhythms must be true or false, got {self.rhythms!r}")
