@@ -25,7 +25,7 @@ from egosim.cleaning import CleaningOptions, clean
 from egosim.errors import InputError
 from egosim.fit_floor import fit_floor
 from egosim.metrics import evaluate
-from egosim.plausibility import plausibility
+from egosim.plausibility import plausibility, vector3
 from egosim.plugin import MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
 from egosim.streams import McapSink
@@ -213,9 +213,9 @@ def run_retarget(
         body.close()
     with watch.step("plausibility"):
         imu = [
-            (t_ns / 1e9, message.get("linear_acceleration", ()))
+            (t_ns / 1e9, acc)
             for t_ns, message in sink.kept[VESTIBULAR_TOPIC]
-            if len(message.get("linear_acceleration", ())) == 3
+            if (acc := vector3(message.get("linear_acceleration"))) is not None
         ]
         physical = plausibility(
             session.positions,

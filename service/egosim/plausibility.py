@@ -36,6 +36,17 @@ STILL_WINDOW_S = 0.5
 GRAVITY = 9.81
 
 
+def vector3(value: Any) -> tuple[float, float, float] | None:
+    """A 3-vector from a message field: [x, y, z] or {"x": .., "y": .., "z": ..} (Foxglove's Vector3); None for
+    anything else, so a plugin's unusual message is skipped, not a failed job."""
+    if isinstance(value, Mapping):
+        value = [value.get(k) for k in "xyz"]
+    if isinstance(value, (list, tuple)) and len(value) == 3:
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value):
+            return (float(value[0]), float(value[1]), float(value[2]))
+    return None
+
+
 def still_frames(positions: np.ndarray, names: Sequence[str], fps: float) -> np.ndarray:
     """(T,) True where the trunk keypoints are still: MidHip and Neck both seen and moving slower than
     STILL_SPEED_M_S, measured as each one's displacement across a STILL_WINDOW_S window of its positions

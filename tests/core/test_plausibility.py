@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from egosim.keypoints import BODY_25, INDEX
-from egosim.plausibility import GRAVITY, KEYS, head_trunk_angles, plausibility, still_frames
+from egosim.plausibility import GRAVITY, KEYS, head_trunk_angles, plausibility, still_frames, vector3
 
 FPS = 30.0
 
@@ -62,3 +62,10 @@ def test_no_still_frame_or_no_imu_leaves_the_rest_acceleration_null():
         ]
         is None
     )
+
+
+def test_vectors_are_read_from_lists_or_foxglove_dicts_and_anything_else_is_skipped():
+    assert vector3([0, 0, 9.81]) == (0.0, 0.0, 9.81)
+    assert vector3({"x": 1, "y": 2, "z": 3}) == (1.0, 2.0, 3.0)
+    for bad in (None, [1, 2], {"x": 1, "y": 2}, ["a", 1, 2], [1, 2, float("nan")], [True, 1, 2], "xyz"):
+        assert vector3(bad) is None, bad
