@@ -28,6 +28,7 @@ EGOSIM = [sys.executable, "-m", "egosim.cli"]
 #: What #23 measured before this benchmark existed (frames 0:300, default modalities, a quiet 2-core machine).
 ISSUE_BASELINE = {"0:300": {"mimo": 5.6, "emfant": 47.2, "pycub": 46.2}}
 FPS = 30.0
+FINDINGS = "## What this shows"
 
 
 def run(embodiment: str, frames: str) -> dict:
@@ -86,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         "`timings.total` is the job itself.",
         "",
     ]
-    RESULTS.write_text("\n".join(lines))
+    # the hand-written reading of the numbers (from FINDINGS on) is kept across runs
+    kept = RESULTS.read_text().partition(FINDINGS)[2] if RESULTS.exists() else ""
+    RESULTS.write_text("\n".join(lines).rstrip() + "\n" + (f"\n{FINDINGS}{kept}" if kept else ""))
     STORE.write_text(
         json.dumps({"when": f"{dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC", "results": results}, indent=1)
     )
