@@ -177,9 +177,35 @@ def frames_needed(n_frames: int) -> int:
     return min(MIN_FRAMES_PER_BONE, max(1, n_frames // 2))
 
 
+#: Keypoints a tracker may not give that every embodiment defines as a midpoint: where one is missing in a frame
+#: and both of its ends are seen, the calibration measures from that midpoint (a 13-keypoint COCO-style pose
+#: still gives the trunk length and the neck-to-nose distance).
+MIDPOINTS = {"MidHip": ("RHip", "LHip"), "Neck": ("RShoulder", "LShoulder")}
+
+
+def with_midpoints(
+    positions: np.ndarray, confidence: np.ndarray, valid: np.ndarray, names: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Copies of (positions, confidence, valid) with MIDPOINTS filled in where missing and both ends seen."""
+    positions, confidence, valid = positions.copy(), confidence.copy(), valid.copy()
+    for name, (a, b) in MIDPOINTS.items():
+        if name not in names or a not in names or b not in names:
+            continue
+        k, ia, ib = names.index(name), names.index(a), names.index(b)
+        fill = ~valid[:, k] & valid[:, ia] & valid[:, ib]
+        positions[fill, k] = (positions[fill, ia] + positions[fill, ib]) / 2
+        confidence[fill, k] = np.minimum(confidence[fill, ia], confidence[fill, ib])
+        valid[fill, k] = True
+    return positions, confidence, valid
+
+
 def bone_measurements(session: Session, min_confidence: float = 0.0) -> dict[str, BoneMeasurement]:
-    """Robust length of every canonical bone pair in `MEASURED_BY` seen in enough frames."""
-    valid = session.valid(min_confidence)
+    """Robust length of every canonical bone pair in `MEASURED_BY` seen in enough frames (MidHip and Neck
+    standing in as midpoints where the data lacks them, `MIDPOINTS`)."""
+    names = list(session.names)
+    positions, confidence, valid = with_midpoints(
+        session.positions, session.confidence, session.valid(min_confidence), names
+    )
     needed = frames_needed(session.n_frames)
     out: dict[str, BoneMeasurement] = {}
     pairs = {pair for pairs in MEASURED_BY.values() for pair in pairs}
@@ -187,12 +213,12 @@ def bone_measurements(session: Session, min_confidence: float = 0.0) -> dict[str
     for a, b in sorted(pairs):
         if a not in session.names or b not in session.names:
             continue
-        ia, ib = session.index(a), session.index(b)
+        ia, ib = names.index(a), names.index(b)
         ok = valid[:, ia] & valid[:, ib]
         if ok.sum() < needed:
             continue
-        lengths = np.linalg.norm(session.positions[ok, ia] - session.positions[ok, ib], axis=-1)
-        weights = np.minimum(session.confidence[ok, ia], session.confidence[ok, ib]).astype(float)
+        lengths = np.linalg.norm(positions[ok, ia] - positions[ok, ib], axis=-1)
+        weights = np.minimum(confidence[ok, ia], confidence[ok, ib]).astype(float)
         measured = measure_bone(lengths, weights)
         if measured.length > 1e-4:
             out[f"{a}-{b}"] = measured

@@ -162,3 +162,17 @@ def test_foot_landmark_distances_are_measured_per_side_and_averaged():
                            "BigToe-SmallToe"}  # fmt: skip
     assert c.foot["Ankle-Heel"] == pytest.approx(c.heel_height)
     assert BodyCalibration.for_age(12).foot == {} and "foot" not in BodyCalibration.for_age(12).sources
+
+
+def test_a_pose_without_midhip_and_neck_measures_the_trunk_between_the_midpoints():
+    """A 13-keypoint (COCO-style) pose has hips and shoulders but no MidHip or Neck: the trunk length and the
+    neck-to-nose distance are measured between the midpoints, where every embodiment puts those keypoints."""
+    truth = BodyCalibration.for_age(12)
+    session = supine_motion(truth, n_frames=1)
+    full = calibrate(session, 12)
+    for name in ("MidHip", "Neck"):
+        session.positions[:, INDEX[name]] = np.nan
+        session.confidence[:, INDEX[name]] = 0.0
+    c = calibrate(session, 12)
+    assert c.sources["trunk_length"] == "data" and c.sources["neck_to_nose"] == "data"
+    assert c.trunk_length == pytest.approx(full.trunk_length, abs=1e-9)  # the sample's keypoints are midpoints

@@ -42,9 +42,21 @@ def test_mimo_fits_real_captures_as_measured(name, tmp_path):
 SINGLE_FRAME_BOUNDS = {"bvh-mocapbank": 5.8, "c3d-qualisys": 3.7}
 
 
+#: The 13 keypoints of a COCO-style pose without eyes and ears (no MidHip, Neck or feet), as single-frame infant
+#: pose datasets give them; on c3d-qualisys' 12 frames measured worst 2.9 mm, median 2.2 (14.9 mm median before the
+#: calibration measured the trunk between the hip and shoulder midpoints).
+THIRTEEN = ("Nose", "RShoulder", "LShoulder", "RElbow", "LElbow", "RWrist", "LWrist", "RHip", "LHip", "RKnee", "LKnee",
+            "RAnkle", "LAnkle")  # fmt: skip
+SINGLE_FRAME_BOUNDS_13 = {"c3d-qualisys": 3.7}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(SINGLE_FRAME_BOUNDS))
-def test_mimo_fits_single_real_frames_calibrated_from_themselves(name):
+@pytest.mark.parametrize(
+    ("name", "keep"),
+    [(n, None) for n in SINGLE_FRAME_BOUNDS] + [(n, THIRTEEN) for n in SINGLE_FRAME_BOUNDS_13],
+    ids=[*SINGLE_FRAME_BOUNDS, *(f"{n}-13-keypoints" for n in SINGLE_FRAME_BOUNDS_13)],
+)
+def test_mimo_fits_single_real_frames_calibrated_from_themselves(name, keep):
     """A one-frame session (a photo, one 3D pose) is calibrated from that frame and fitted from a cold start."""
     import numpy as np
     from egosim.calibration import calibrate
@@ -58,8 +70,13 @@ def test_mimo_fits_single_real_frames_calibrated_from_themselves(name):
     errors = []
     for t in np.linspace(0, min(session.n_frames, 300) - 1, 12).astype(int):
         frame = session.slice(int(t), int(t) + 1)
+        if keep is not None:  # the other keypoints were never detected
+            frame.positions, frame.confidence = frame.positions.copy(), frame.confidence.copy()
+            gone = [i for i, n in enumerate(frame.names) if n not in keep]
+            frame.positions[:, gone], frame.confidence[:, gone] = np.nan, 0.0
         motion = Motion(frame.positions, frame.confidence, frame.timestamps, frame.fps, tuple(frame.names))
         fitted = MimoEmbodiment(calibrate(frame, 24.0), {}).retarget(motion).keypoints[0]
         ok = frame.valid()[0]
         errors.append(np.linalg.norm(fitted[ok] - frame.positions[0, ok], axis=-1).mean() * 1000)
-    assert max(errors) < SINGLE_FRAME_BOUNDS[name], np.round(errors, 1)
+    bound = SINGLE_FRAME_BOUNDS[name] if keep is None else SINGLE_FRAME_BOUNDS_13[name]
+    assert max(errors) < bound, np.round(errors, 1)
