@@ -12,6 +12,7 @@ from __future__ import annotations
 from math import comb
 
 import numpy as np
+from egosim.cleaning import bridged_track
 from scipy.linalg import solveh_banded
 from scipy.signal import butter, sosfiltfilt
 
@@ -103,11 +104,9 @@ def _per_keypoint(positions: np.ndarray, valid: np.ndarray, smooth) -> np.ndarra
     """Apply smooth(filled (T, 3), k) to each keypoint track whose gaps are bridged linearly for the filter only;
     frames that were missing stay NaN. Tracks with fewer than two valid frames stay as they are."""
     out = np.where(valid[..., None], positions, np.nan)
-    frames = np.arange(positions.shape[0])
     for k in range(positions.shape[1]):
         ok = valid[:, k]
         if ok.sum() < 2:
             continue
-        filled = np.stack([np.interp(frames, frames[ok], positions[ok, k, a]) for a in range(3)], axis=1)
-        out[:, k] = np.where(ok[:, None], smooth(filled, k), np.nan)
+        out[:, k] = np.where(ok[:, None], smooth(bridged_track(positions[:, k], ok), k), np.nan)
     return out

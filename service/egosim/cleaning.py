@@ -102,6 +102,13 @@ def fill_gaps(positions: np.ndarray, confidence: np.ndarray, max_gap: int) -> in
     return filled
 
 
+def bridged_track(positions: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(T, 3) track of one keypoint with its unseen frames linearly interpolated (held at the ends), for filters
+    and spectra that need every frame; needs at least one seen frame."""
+    frames = np.arange(len(positions))
+    return np.stack([np.interp(frames, frames[seen], positions[seen, a]) for a in range(3)], axis=1)
+
+
 def lowpass(positions: np.ndarray, fps: float, cutoff_hz: float, order: int = 4) -> None:
     """Zero-phase Butterworth low-pass (forward-backward) over each valid stretch, in place."""
     if not (0 < cutoff_hz < fps / 2):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from egosim.cleaning import bridged_track
 from egosim.spectrum import noise_cutoff_hz
 
 #: A keypoint is limited by the model when its residual exceeds its floor by more than this (mm): #11's
@@ -52,12 +53,11 @@ def _lowpassed(positions: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: 
     if cutoff_hz is None or not (0 < cutoff_hz < fps / 2) or n < 16:
         return out
     sos = butter(4, cutoff_hz, fs=fps, output="sos")
-    frames = np.arange(n)
     for k in range(positions.shape[1]):
         ok = valid[:, k]
         if ok.sum() < 2:
             continue
-        filled = np.stack([np.interp(frames, frames[ok], positions[ok, k, a]) for a in range(3)], axis=1)
+        filled = bridged_track(positions[:, k], ok)
         out[:, k] = np.where(ok[:, None], sosfiltfilt(sos, filled, axis=0), np.nan)
     return out
 

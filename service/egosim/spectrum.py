@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from egosim.cleaning import bridged_track
+
 #: Fewer frames than this cannot tell noise from motion (a 2 s window at 30 fps): no cutoff is proposed.
 MIN_FRAMES = 64
 #: Keypoints seen in fewer frames than this fraction are left out of the estimate (too many gaps to bridge).
@@ -39,13 +41,12 @@ def noise_cutoff_hz(positions: np.ndarray, valid: np.ndarray, fps: float) -> Noi
     from scipy.signal import welch
 
     n = positions.shape[0]
-    frames = np.arange(n)
     tracks = []
     for k in range(positions.shape[1]):
         ok = valid[:, k] & np.isfinite(positions[:, k]).all(axis=-1)
         if ok.sum() < max(MIN_COVERAGE * n, 2):
             continue
-        tracks.append(np.stack([np.interp(frames, frames[ok], positions[ok, k, a]) for a in range(3)], axis=1))
+        tracks.append(bridged_track(positions[:, k], ok))
     if n < MIN_FRAMES or not tracks:
         return NoiseEstimate(None, float("nan"), len(tracks))
     signals = np.concatenate(tracks, axis=1)
