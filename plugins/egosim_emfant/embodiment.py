@@ -13,7 +13,7 @@ from egosim.errors import InputError
 from egosim.keypoints import BODY_25
 from egosim.plausibility import still_frames
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
-from egosim.spectrum import noise_cutoff_hz
+from egosim.spectrum import AUTO, noise_cutoff_hz
 
 from egosim_emfant.demo_motion import lowest_point
 from egosim_emfant.ik import MIN_KEYPOINTS, KeypointIK
@@ -60,7 +60,7 @@ class EmfantEmbodiment(Embodiment):
         if skin < 0 or skin > 50000:
             raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
         low = o["reference_lowpass_hz"]
-        if not (low is None or low == "auto" or (isinstance(low, (int, float)) and not isinstance(low, bool) and low >= 0)):
+        if not (low is None or low == AUTO or (isinstance(low, (int, float)) and not isinstance(low, bool) and low >= 0)):
             raise InputError(f"option reference_lowpass_hz must be \"auto\", a cutoff in Hz (≥ 0) or null, got {low!r}")
         self.rhythms = o["rhythms"]
         if not isinstance(self.rhythms, bool):
@@ -106,7 +106,7 @@ class EmfantEmbodiment(Embodiment):
             tracker = PDTracker(sim, *gains, log_contacts=log_contacts)
         t1 = time.perf_counter()
         cutoff = o["reference_lowpass_hz"]
-        if cutoff == "auto":
+        if cutoff == AUTO:
             cutoff = noise_cutoff_hz(pos, weights > 0, float(motion.fps)).cutoff_hz
         reference = smooth_reference(ik.qpos, motion.fps, cutoff)
         reference[:, sim.qpos_adr] = sim.coupled_hinges(np.clip(reference[:, sim.qpos_adr], *sim.hinge_ranges().T))

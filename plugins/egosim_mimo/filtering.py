@@ -4,7 +4,8 @@
 per keypoint it minimises  sum_t w_t |x_t - y_t|^2 + lam * sum_t |D^d x_t|^2  with D^d the d-th difference,
 so a confident detection pins the trajectory and an uncertain one is mostly replaced by its neighbours. The
 system is banded (bandwidth d), so each keypoint costs one O(T) banded Cholesky solve for all three axes.
-`lowpass_targets` is the earlier fixed zero-phase Butterworth low-pass, kept for comparison (bench).
+`lowpass_targets` (`egosim.cleaning.lowpass_tracks`) is the earlier fixed zero-phase Butterworth low-pass, kept
+for comparison (bench) and as the fallback below.
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from __future__ import annotations
 from math import comb
 
 import numpy as np
-from egosim.cleaning import bridged_track
+from egosim.cleaning import lowpass_tracks as lowpass_targets  # noqa: F401 - re-exported
+from egosim.cleaning import smooth_each_track
 from scipy.linalg import solveh_banded
-from scipy.signal import butter, sosfiltfilt
 
 #: Order of the difference penalty: 4 gives a roll-off close to the 4th-order Butterworth run both ways
 #: (1 / (1 + (f / fc)^8) for unit weights); 2 and 3 let more noise through (docs/benchmarks/mimo.md).
@@ -81,32 +82,4 @@ def smooth_targets(
     if lam > MAX_PENALTY:
         return lowpass_targets(positions, valid, fps, cutoff_hz)
     weights = np.clip(np.where(valid, np.clip(confidence, 0.0, 1.0), 0.0) ** confidence_power, WEIGHT_FLOOR, None)
-    return _per_keypoint(positions, valid, lambda filled, k: penalised_smooth(filled, weights[:, k], lam, order))
-
-
-def lowpass_targets(
-    positions: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float, order: int = 4
-) -> np.ndarray:
-    """(T, K, 3) positions low-passed per keypoint (Butterworth run forwards and backwards: flat passband).
-
-    Gaps are bridged by linear interpolation for the filter only: frames that were missing stay NaN, so the
-    IK still treats them as missing. A cutoff at or above Nyquist, or 0, returns the input unchanged.
-    """
-    out = np.where(valid[..., None], positions, np.nan)
-    n = positions.shape[0]
-    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or n < 16:
-        return out
-    sos = butter(order, cutoff_hz, fs=fps, output="sos")
-    return _per_keypoint(positions, valid, lambda filled, _k: sosfiltfilt(sos, filled, axis=0))
-
-
-def _per_keypoint(positions: np.ndarray, valid: np.ndarray, smooth) -> np.ndarray:
-    """Apply smooth(filled (T, 3), k) to each keypoint track whose gaps are bridged linearly for the filter only;
-    frames that were missing stay NaN. Tracks with fewer than two valid frames stay as they are."""
-    out = np.where(valid[..., None], positions, np.nan)
-    for k in range(positions.shape[1]):
-        ok = valid[:, k]
-        if ok.sum() < 2:
-            continue
-        out[:, k] = np.where(ok[:, None], smooth(bridged_track(positions[:, k], ok), k), np.nan)
-    return out
+    return smooth_each_track(positions, valid, lambda filled, k: penalised_smooth(filled, weights[:, k], lam, order))

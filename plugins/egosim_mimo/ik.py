@@ -425,8 +425,10 @@ def _staged_solve(
     if ik.secondary.any():
         free = ik.posture
         ik.posture = np.where(ik.secondary, UNOBSERVED_POSTURE_WEIGHT, free)
-        iterations = ik.solve(targets, ok, max_iterations=max_iterations, weights=weights).iterations
-        ik.posture = free
+        try:
+            iterations = ik.solve(targets, ok, max_iterations=max_iterations, weights=weights).iterations
+        finally:
+            ik.posture = free
     res = ik.solve(targets, ok, max_iterations=max_iterations, weights=weights)
     return FrameResult(iterations + res.iterations, res.converged, res.residual_m)
 

@@ -247,7 +247,7 @@ class Replayer:
         if renderer is not None:
             renderer.close()
         progress(1.0, "replayed")
-        weight = float(m.body_subtreemass[m.body("hip").id]) * 9.81
+        weight = float(m.body_subtreemass[m.body("hip").id]) * -float(m.opt.gravity[2])
         still = still_frames(retargeted.keypoints, BODY_25, 1.0 / dt)
         details: dict[str, Any] = {
             "plausibility": {

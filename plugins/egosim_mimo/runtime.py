@@ -12,7 +12,7 @@ from egosim.calibration import BodyCalibration, frames_needed  # noqa: E402
 from egosim.errors import InputError  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
 from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
-from egosim.spectrum import NoiseEstimate, noise_cutoff_hz  # noqa: E402
+from egosim.spectrum import AUTO, NoiseEstimate, noise_cutoff_hz  # noqa: E402
 from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
 import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
@@ -31,8 +31,6 @@ FLAG_RESIDUAL_MM = 15.0
 FLAG_LIMIT_JOINTS = 6
 #: A Neck keypoint closer than this (m) to the shoulder midpoint is taken to be that midpoint.
 NECK_TOLERANCE_M = 0.003
-#: Smoothing option value: the cutoff where this session's motion falls to its noise (egosim.spectrum).
-AUTO = "auto"
 
 
 def check_options(options: Mapping[str, Any]) -> None:

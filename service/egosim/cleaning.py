@@ -109,6 +109,33 @@ def bridged_track(positions: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(frames, frames[seen], positions[seen, a]) for a in range(3)], axis=1)
 
 
+def smooth_each_track(positions: np.ndarray, valid: np.ndarray, smooth) -> np.ndarray:
+    """Apply smooth(filled (T, 3), k) to each keypoint track whose gaps are bridged linearly for the filter only;
+    frames that were missing stay NaN. Tracks with fewer than two valid frames stay as they are."""
+    out = np.where(valid[..., None], positions, np.nan)
+    for k in range(positions.shape[1]):
+        ok = valid[:, k]
+        if ok.sum() < 2:
+            continue
+        out[:, k] = np.where(ok[:, None], smooth(bridged_track(positions[:, k], ok), k), np.nan)
+    return out
+
+
+def lowpass_tracks(
+    positions: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float | None, order: int = 4
+) -> np.ndarray:
+    """(T, K, 3) positions low-passed per keypoint (Butterworth run forwards and backwards: flat passband).
+
+    Gaps are bridged by linear interpolation for the filter only: frames that were missing stay NaN. A cutoff
+    at or above Nyquist, 0 or None returns the input (NaN where missing) unchanged.
+    """
+    out = np.where(valid[..., None], positions, np.nan)
+    if cutoff_hz is None or cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps or positions.shape[0] < 16:
+        return out
+    sos = butter(order, cutoff_hz, fs=fps, output="sos")
+    return smooth_each_track(positions, valid, lambda filled, _k: sosfiltfilt(sos, filled, axis=0))
+
+
 def lowpass(positions: np.ndarray, fps: float, cutoff_hz: float, order: int = 4) -> None:
     """Zero-phase Butterworth low-pass (forward-backward) over each valid stretch, in place."""
     if not (0 < cutoff_hz < fps / 2):

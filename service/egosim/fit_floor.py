@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from egosim.cleaning import bridged_track
+from egosim.cleaning import lowpass_tracks
 from egosim.spectrum import noise_cutoff_hz
 
 #: A keypoint is limited by the model when its residual exceeds its floor by more than this (mm): #11's
@@ -44,24 +44,6 @@ RIGID_PAIRS: tuple[tuple[str, str], ...] = (
 )  # fmt: skip
 
 
-def _lowpassed(positions: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float | None) -> np.ndarray:
-    """Each keypoint's track low-passed (zero phase) at cutoff_hz over its gaps bridged; NaN where missing."""
-    from scipy.signal import butter, sosfiltfilt
-
-    out = np.where(valid[..., None], positions, np.nan)
-    n = len(positions)
-    if cutoff_hz is None or not (0 < cutoff_hz < fps / 2) or n < 16:
-        return out
-    sos = butter(4, cutoff_hz, fs=fps, output="sos")
-    for k in range(positions.shape[1]):
-        ok = valid[:, k]
-        if ok.sum() < 2:
-            continue
-        filled = bridged_track(positions[:, k], ok)
-        out[:, k] = np.where(ok[:, None], sosfiltfilt(sos, filled, axis=0), np.nan)
-    return out
-
-
 def fit_floor(
     positions: np.ndarray,
     valid: np.ndarray,
@@ -72,7 +54,7 @@ def fit_floor(
     """The report's `fit_floor` for (T, K, 3) input positions (m), their validity and the per-keypoint
     residuals (mm) of a fit; keypoints without a residual are left out."""
     estimate = noise_cutoff_hz(positions, valid, fps)
-    smooth = _lowpassed(positions, valid, fps, estimate.cutoff_hz)
+    smooth = lowpass_tracks(positions, valid, fps, estimate.cutoff_hz)
     index = {n: i for i, n in enumerate(names)}
     deviation_sq = np.zeros(positions.shape[:2])  # per frame and keypoint: sum of squared length changes
     count = np.zeros(positions.shape[:2])

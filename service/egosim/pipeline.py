@@ -166,10 +166,9 @@ def run_retarget(
             min_confidence=0.0,
         )
         progress(0.05, "retargeting")
-        started = time.perf_counter()
         with watch.step("retarget"):
             retargeted = body.retarget(motion, lambda f, m="": progress(0.05 + 0.45 * f, m or "retargeting"))
-        retarget_seconds = time.perf_counter() - started
+        retarget_seconds = watch.steps["retarget"]
         expected = (session.n_frames, session.n_keypoints, 3)
         if retargeted.keypoints.shape != expected:
             raise RuntimeError(f"plugin {embodiment!r} returned keypoints of shape {retargeted.keypoints.shape}, expected {expected}")
@@ -250,10 +249,9 @@ def run_retarget(
         "embodiment_details": {**retargeted.details, **(replay_details or {})},
         "options": dict(body.options),
     }
-    # the report is written last: its own serialisation and the renames count as "write"
     with watch.step("write"):
         report = _json_safe(report)
-        json.dumps(report, allow_nan=False)
+    # the timings close here: writing report.json itself (milliseconds) comes after them
     report["timings"] = watch.report()
     tmp_report = out / ".report.json.tmp"
     tmp_report.write_text(json.dumps(report, indent=2, allow_nan=False))

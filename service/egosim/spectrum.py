@@ -18,6 +18,9 @@ import numpy as np
 
 from egosim.cleaning import bridged_track
 
+#: The option value by which a smoother asks for this session's noise cutoff (MIMo's smoothers, EMFANT's
+#: reference low-pass).
+AUTO = "auto"
 #: Fewer frames than this cannot tell noise from motion (a 2 s window at 30 fps): no cutoff is proposed.
 MIN_FRAMES = 64
 #: Keypoints seen in fewer frames than this fraction are left out of the estimate (too many gaps to bridge).
