@@ -34,8 +34,12 @@ def test_pages_load_nothing_from_elsewhere():
         assert "http://" not in text and "https://" not in text, f"{path.name} refers to another origin"
 
 
-def assert_shows(text: str, value: float, abs_tol: float) -> None:
-    """The page's rounded number (or its "< 0.01" for a tiny one) agrees with the API's value."""
+def assert_shows(text: str, value: float, decimals: int) -> None:
+    """The page's number, rounded to `decimals` (or its "< 0.01" for a tiny one), agrees with the API's value.
+
+    The tolerance is a little over half a unit in the last place: a value exactly on a rounding boundary
+    (0.0615 shown as "0.062") is binary-inexact, so exactly half a unit would fail by chance."""
+    abs_tol = 0.51 * 10**-decimals
     if value is None:
         assert text == "–", text
         return
@@ -115,20 +119,20 @@ def test_upload_run_a_job_and_read_its_report(served, page, session_file, stick_
     for key in ("mae_position_mm", "mae_orientation_deg", "mae_velocity_deg_per_step", "frames", "fps",
                 "frames_per_second", "position_scale"):
         decimals = {"frames": 0, "frames_per_second": 0, "fps": 2}.get(key, 3)  # as the page rounds them
-        assert_shows(shown[key], report[key], abs_tol=0.51 * 10**-decimals)
+        assert_shows(shown[key], report[key], decimals)
     assert shown["frames"] == "45"
     per_keypoint = page.eval("Object.fromEntries([...document.querySelectorAll('[data-keypoint]')]"
                              ".map(k => [k.dataset.keypoint, k.innerText]))")
     assert per_keypoint.keys() == report["per_keypoint_mae_mm"].keys()
     for name, value in report["per_keypoint_mae_mm"].items():
-        assert_shows(per_keypoint[name], value, abs_tol=5e-3)
+        assert_shows(per_keypoint[name], value, decimals=2)
     limited = page.eval("Object.fromEntries([...document.querySelectorAll('[data-limited]')]"
                         ".map(k => [k.dataset.limited, k.innerText]))")
     assert limited == {k: v["limited_by"] for k, v in report["fit_floor"]["per_keypoint"].items()}
     timings = page.eval("Object.fromEntries([...document.querySelectorAll('[data-timing]')]"
                         ".map(t => [t.dataset.timing, t.innerText]))")
     assert timings.keys() == report["timings"].keys()
-    assert_shows(timings["total"], report["timings"]["total"], abs_tol=5e-4)
+    assert_shows(timings["total"], report["timings"]["total"], decimals=3)
     flags = page.eval("Object.fromEntries([...document.querySelectorAll('[data-flag]')].map(f => [f.dataset.flag, f.innerText]))")
     assert flags["flagged_frames"] == str(report["quality"]["flagged_frames"])
     topics = page.eval("Object.fromEntries([...document.querySelectorAll('[data-topic]')].map(t => [t.dataset.topic, t.innerText]))")
