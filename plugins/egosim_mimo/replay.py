@@ -16,19 +16,22 @@ from typing import Any
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from egosim.annotation.view import hand_in_view  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
 from egosim.plausibility import still_frames  # noqa: E402
-from egosim.plugin import Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
 from egosim_mimo.geometry import lowest_point  # noqa: E402
 from egosim_mimo.ik import LIMIT_MARGIN  # noqa: E402
 from egosim_mimo.model import BodyModel  # noqa: E402
-from egosim_mimo.touch import TouchSensors, contact_loads  # noqa: E402
+from egosim_mimo.touch import SKIN_STIFFNESS_N_PER_M, TouchSensors, contact_loads  # noqa: E402
 
 NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 #: Sensors whose force magnitude is below this (N) are left out of /touch/active.
 TOUCH_ACTIVE_N = 1e-4
+HAND_BODIES = {"LH": ("left_hand", "left_fingers"), "RH": ("right_hand", "right_fingers")}
+EYE_CAMERAS = {"left": "eye_left", "right": "eye_right"}
 FIXATION_TARGETS = {
     "left_hand": ("left_fingers",),
     "right_hand": ("right_fingers",),
@@ -117,7 +120,8 @@ class Replayer:
         qpos = np.tile(m.qpos0, (n, 1))
         qpos[:, 0:7] = retargeted.root_poses
         qpos[:, qadr] = retargeted.joint_positions
-        timing = {"kinematics": 0.0, "inverse_dynamics": 0.0, "touch": 0.0, "vision": 0.0, "write": 0.0}
+        timing = {"kinematics": 0.0, "inverse_dynamics": 0.0, "touch": 0.0, "contacts": 0.0, "hand_view": 0.0,
+                  "vision": 0.0, "write": 0.0}  # fmt: skip
         clock = time.perf_counter()
         fixate = FIXATION_TARGETS.get(str(opt["fixate"]))
         if fixate:
@@ -132,6 +136,7 @@ class Replayer:
         want = set(modalities)
         touch = TouchSensors(m, self.body.touch_spacing, float(opt["touch_scale"])) if "touch" in want else None
         renderer = self._renderer() if "vision" in want else None
+        hands = HandViews(m, self.width, self.height, float(opt["vision_fov_deg"])) if want & {"touch", "vision"} else None
         every = max(1, int(opt["vision_every"]))
         act_ids = list(range(m.nu))
         act_names = [m.actuator(i).name for i in act_ids]
@@ -227,9 +232,16 @@ class Replayer:
                     {"ids": active.tolist(), "forces": _rounded(forces[active]), "contacts": len(applied)},
                 )
                 timing["write"] += time.perf_counter() - clock
+                clock = time.perf_counter()
+                sink.write_json(CONTACTS_TOPIC, t_ns, contacts_message(m, d, touch), "egosim.Contacts")
+                timing["contacts"] += time.perf_counter() - clock
                 if applied:
                     frames_with_touch += 1
                     peak_touch = max(peak_touch, float(magnitude.max()))
+            if hands is not None:
+                clock = time.perf_counter()
+                sink.write_json(HAND_VIEW_TOPIC, t_ns, hands.message(d), "egosim.HandViews")
+                timing["hand_view"] += time.perf_counter() - clock
             if renderer is not None and t % every == 0:
                 clock = time.perf_counter()
                 images = {}
@@ -296,6 +308,69 @@ class Replayer:
             f"vision needs offscreen OpenGL ({problem}); install EGL/Mesa (apt: libegl1 libgl1-mesa-dri) and set "
             "MUJOCO_GL=egl before starting, or leave vision out of --modalities"
         )
+
+
+def contacts_message(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors) -> dict[str, Any]:
+    """This frame's contacts for annotation (``/touch/contacts``): both bodies, the point on each body's surface
+    in its own frame, the skin-model normal force and the sensors within reach on each side."""
+    n = d.ncon
+    if n == 0:
+        return {"contacts": []}
+    geoms = d.contact.geom[:n]
+    bodies = m.geom_bodyid[geoms]  # (n, 2)
+    keep = bodies[:, 0] != bodies[:, 1]
+    normal = d.contact.frame[:n, :3]
+    depth = np.minimum(d.contact.dist[:n], 0.0)
+    out = []
+    for i in np.flatnonzero(keep):
+        pair, points, taxels = [], [], []
+        for side, sign in ((0, -1.0), (1, 1.0)):
+            body = int(bodies[i, side])
+            # geom1's surface lies along +normal from the midpoint, geom2's along -normal (as the touch sensors)
+            point = d.contact.pos[i] - sign * normal[i] * depth[i] / 2
+            pair.append(m.body(body).name if body else "floor")
+            points.append(np.round(d.xmat[body].reshape(3, 3).T @ (point - d.xpos[body]), 6).tolist())
+            taxels.append(touch.taxels_near(body, points[-1]) if body else None)
+        force = SKIN_STIFFNESS_N_PER_M * -float(depth[i])
+        out.append({"bodies": pair, "points": points, "force": round(force, 6), "taxels": taxels})
+    return {"contacts": out}
+
+
+class HandViews:
+    """Where each hand is in each eye's picture (``/vision/hands``): pinhole projection of the hand (palm and
+    fingers' centre, the palm's half-diagonal as radius) and a ray from the eye for occlusion by the body."""
+
+    def __init__(self, m: mujoco.MjModel, width: int, height: int, fovy_deg: float) -> None:
+        self.m, self.width, self.height, self.fovy = m, width, height, fovy_deg
+        self.cameras = {eye: m.camera(name).id for eye, name in EYE_CAMERAS.items()}
+        self.eye_bodies = {eye: int(m.cam_bodyid[cam]) for eye, cam in self.cameras.items()}
+        self.hand_bodies = {hand: {m.body(b).id for b in names} for hand, names in HAND_BODIES.items()}
+        self.hand_geoms = {
+            hand: [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in ids] for hand, ids in self.hand_bodies.items()
+        }
+        palm = {hand: max(geoms, key=lambda g: float(np.prod(m.geom_size[g]))) for hand, geoms in self.hand_geoms.items()}
+        self.radius = {hand: float(np.linalg.norm(m.geom_size[g][:2])) for hand, g in palm.items()}
+        self._geomid = np.zeros(1, dtype=np.int32)
+
+    def message(self, d: mujoco.MjData) -> dict[str, Any]:
+        eyes = {}
+        for eye, cam in self.cameras.items():
+            position, rotation = d.cam_xpos[cam], d.cam_xmat[cam].reshape(3, 3)
+            views = {}
+            for hand, geoms in self.hand_geoms.items():
+                centre = d.geom_xpos[geoms].mean(axis=0)
+                view = hand_in_view(position, rotation, self.fovy, self.width, self.height, centre, self.radius[hand])
+                view["occluded"] = bool(view["in_view"]) and self._occluded(d, position, centre, eye, hand)
+                views[hand] = view
+            eyes[eye] = views
+        return {"eyes": eyes}
+
+    def _occluded(self, d: mujoco.MjData, eye_position: np.ndarray, centre: np.ndarray, eye: str, hand: str) -> bool:
+        """True when the first geom on the eye → hand-centre ray belongs to another body than that hand."""
+        fraction = mujoco.mj_ray(self.m, d, eye_position, centre - eye_position, None, 1, self.eye_bodies[eye], self._geomid)
+        if self._geomid[0] < 0 or fraction < 0:
+            return False
+        return int(self.m.geom_bodyid[self._geomid[0]]) not in self.hand_bodies[hand]
 
 
 def gl_backend() -> str:

@@ -11,7 +11,7 @@ import numpy as np  # noqa: E402
 from egosim.calibration import BodyCalibration, frames_needed  # noqa: E402
 from egosim.errors import InputError  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
-from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
 from egosim.spectrum import AUTO, NoiseEstimate, noise_cutoff_hz  # noqa: E402
 from scipy.signal import butter, sosfiltfilt  # noqa: E402
 
@@ -233,6 +233,11 @@ class MimoEmbodiment(Embodiment):
             details=details,
             state={"timestamps": np.asarray(motion.timestamps, dtype=float), "fps": fps, "flagged": flagged},
         )
+
+    def body_map(self) -> BodyMap:
+        from egosim_mimo.bodymap import mimo_body_map
+
+        return mimo_body_map(self.model)
 
     def replay(
         self,

@@ -241,6 +241,13 @@ class TouchSensors:
         _, nearest = bs.tree.query(point)
         out[bs.offset + int(nearest)] += force
 
+    def taxels_near(self, body: int, point) -> int:
+        """How many of `body`'s sensors a contact at `point` (body frame) presses (weight > 0 in `_spread`)."""
+        bs = self.bodies.get(body)
+        if bs is None:
+            return 0
+        return max(1, len(bs.tree.query_ball_point(point, 2 * bs.spacing)))
+
     def totals(self, forces: np.ndarray) -> dict[str, float]:
         """Per-body-part force magnitude (N): the norm of the summed sensor forces of each body."""
         return {

@@ -20,13 +20,16 @@ import numpy as np
 
 import egosim
 from egosim import registry
+from egosim.annotation.compare import compare
+from egosim.annotation.detect import AnnotationOptions, annotate_streams
+from egosim.annotation.episodes import Coding
 from egosim.calibration import calibrate
 from egosim.cleaning import CleaningOptions, clean
 from egosim.errors import InputError
 from egosim.fit_floor import fit_floor
 from egosim.metrics import evaluate
 from egosim.plausibility import plausibility, vector3
-from egosim.plugin import MODALITIES, Motion, Retargeted
+from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
 from egosim.streams import McapSink
 from egosim.timings import Stopwatch
@@ -126,9 +129,12 @@ def run_retarget(
     cleaning: CleaningOptions | None = None,
     progress: ProgressFn = _quiet,
     import_seconds: float | None = None,
+    coding: Coding | None = None,
+    annotation: AnnotationOptions | None = None,
 ) -> dict[str, Any]:
     """Run one job and return its report (also written to `out_dir/report.json`). `import_seconds`: how long
-    the caller took to read the input, so the report's `timings` cover the whole job."""
+    the caller took to read the input, so the report's `timings` cover the whole job. `coding`: an expert's
+    coding of this session; the report's annotations then compare the detected touches with it."""
     watch = Stopwatch({"import": import_seconds} if import_seconds is not None else None)
     if isinstance(session, Session2D):
         raise InputError(
@@ -198,13 +204,28 @@ def run_retarget(
         }
         tmp_mcap = out / ".streams.mcap.tmp"
         progress(0.5, "replaying")
-        with McapSink(tmp_mcap, metadata, keep=(VESTIBULAR_TOPIC,)) as sink:
+        with McapSink(tmp_mcap, metadata, keep=(VESTIBULAR_TOPIC, CONTACTS_TOPIC, HAND_VIEW_TOPIC)) as sink:
             with watch.step("keypoint_streams"):
                 _write_keypoints(sink, session, retargeted)
             with watch.step("replay"):
                 replay_details = body.replay(
                     retargeted, chosen, sink, lambda f, m="": progress(0.5 + 0.45 * f, m or "replaying")
                 )
+            with watch.step("annotation"):
+                annotated = annotate_streams(
+                    session.timestamps - session.timestamps[0],
+                    body.body_map(),
+                    sink.kept[CONTACTS_TOPIC],
+                    sink.kept[HAND_VIEW_TOPIC],
+                    annotation,
+                )
+                annotations = annotated.report() if annotated is not None else None
+                if annotated is not None:
+                    annotated.write(sink)
+                    if coding is not None:
+                        annotations["comparison"] = compare(
+                            annotated.coding, coding, min_duration_s=annotated.options.touch.min_duration_s
+                        )
             counts = dict(sink.counts)
             closing = time.perf_counter()
         watch.steps["mcap_close"] = time.perf_counter() - closing  # flushing the file and its index
@@ -241,6 +262,7 @@ def run_retarget(
         "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
         "fit_floor": floor,
         "plausibility": physical,
+        **({"annotations": annotations} if annotations is not None else {}),
         "modalities": chosen,
         "fps": session.fps,
         "source_format": session.source_format,

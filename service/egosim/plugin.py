@@ -14,6 +14,23 @@ The manifest names its runtime class as ``"package.module:Class"``; egosim impor
    own keypoints (`Retargeted`);
 3. ``replay(retargeted, modalities, sink, progress)`` simulates the first-person streams into ``sink``.
 
+Behaviour annotation (CONTRACT §8; API version 2, optional): an embodiment with touch returns a `BodyMap` from
+``body_map()`` (its bodies labelled with the canonical locations, and which bodies make up each touching limb)
+and writes, per frame, its contacts on ``/touch/contacts`` (`CONTACTS_TOPIC`)::
+
+    {"contacts": [{"bodies": ["left_hand", "lower_body"],          # the two bodies, names as in the body map
+                   "points": [[x, y, z], [x, y, z]],              # the contact point in each body's own frame, m
+                   "force": 0.8,                                  # normal force, N (null when it has none)
+                   "taxels": [3, 5]}]}                            # active sensors per body (null when none)
+
+and, when it has eyes, where its hands are seen on ``/vision/hands`` (`HAND_VIEW_TOPIC`)::
+
+    {"eyes": {"left": {"LH": {"in_view": true, "occluded": false, "distance_m": 0.21, "area_px": 310.0}, "RH": …},
+              "right": {…}}}
+
+The pipeline turns both into self-touch and hand-regard annotations (`egosim.annotation`). API version 1
+plugins (no body map) still load; they get no annotation.
+
 Both may report where their time went as ``{"timings": {part: seconds}}`` in `Retargeted.details` and in the
 dict ``replay`` returns (e.g. ``{"ik": 1.2, "dynamics": 3.4}``, ``{"vision": 2.1, "touch": 0.4}``): the report's
 `timings` then show ``retarget:ik``, ``replay:vision``, … instead of one number per step (`egosim.timings`).
@@ -31,12 +48,18 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
+from egosim.bodymap import BodyMap, Bound, SurfaceLabel  # noqa: F401 - part of the contract (light)
+
 if TYPE_CHECKING:  # numpy and the calibration are only needed by type checkers here
     import numpy as np
 
     from egosim.calibration import BodyCalibration
 
-API_VERSION = 1
+API_VERSION = 2
+#: Versions this egosim loads: 2 added the optional body map and contact/hand-view streams, compatibly.
+SUPPORTED_API_VERSIONS = (1, 2)
+CONTACTS_TOPIC = "/touch/contacts"
+HAND_VIEW_TOPIC = "/vision/hands"
 ENTRY_POINT_GROUP = "egosim.embodiments"
 MODALITIES: tuple[str, ...] = ("proprioception", "touch", "vision", "vestibular")
 
@@ -192,6 +215,10 @@ class Embodiment(abc.ABC):
         progress: Progress = no_progress,
     ) -> dict[str, Any]:
         """Simulate the requested modalities into `sink`; return JSON-able report details (may be empty)."""
+
+    def body_map(self) -> BodyMap | None:
+        """This body's surface labelled with the canonical locations (API version 2); None: no annotation."""
+        return None
 
     def close(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Release simulator resources (called by the pipeline in all cases)."""

@@ -16,7 +16,7 @@ from functools import lru_cache
 from importlib.metadata import EntryPoint, entry_points
 
 from egosim.errors import InputError, PluginError
-from egosim.plugin import API_VERSION, ENTRY_POINT_GROUP, Embodiment, Manifest
+from egosim.plugin import ENTRY_POINT_GROUP, SUPPORTED_API_VERSIONS, Embodiment, Manifest
 
 
 @dataclass(frozen=True)
@@ -64,8 +64,8 @@ def _inspect(ep: EntryPoint) -> PluginInfo:
         return PluginInfo(ep.name, "error", error=f"{ep.value} is not an egosim.plugin.Manifest", distribution=dist)
     if manifest.name != ep.name:
         return PluginInfo(ep.name, "error", manifest, f"manifest name {manifest.name!r} differs from entry point {ep.name!r}", dist)
-    if manifest.api_version != API_VERSION:
-        return PluginInfo(ep.name, "error", manifest, f"plugin API version {manifest.api_version}, egosim speaks {API_VERSION}", dist)
+    if manifest.api_version not in SUPPORTED_API_VERSIONS:
+        return PluginInfo(ep.name, "error", manifest, f"plugin API version {manifest.api_version}, egosim speaks {list(SUPPORTED_API_VERSIONS)}", dist)
     missing = [m for m in manifest.requires if importlib.util.find_spec(m) is None]
     if missing:
         return PluginInfo(ep.name, "error", manifest, f"missing required module(s): {', '.join(missing)}", dist)

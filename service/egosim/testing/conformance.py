@@ -192,6 +192,58 @@ class EmbodimentConformance:
             prefix = MODALITY_PREFIX[modality]
             assert any(t.startswith(prefix) and n > 0 for t, n in counts.items()), f"no {prefix} stream"
 
+    # -- behaviour annotation (API version 2) -----------------------------------------------------------
+    @pytest.fixture(scope="class")
+    @classmethod
+    def body_map(cls, info, session):
+        from egosim.calibration import calibrate
+
+        body = info.manifest.load()(calibrate(session), cls.options)
+        try:
+            return body.body_map()
+        finally:
+            body.close()
+
+    def test_body_map_labels_every_location(self, info, body_map):
+        from egosim.bodymap import HANDS, BodyMap
+
+        if body_map is None:
+            if info.manifest.api_version >= 2 and "touch" in info.manifest.modalities:
+                pytest.fail("an API version 2 embodiment with touch must return a BodyMap from body_map()")
+            pytest.skip("no body map (API version 1 or no touch): this embodiment gets no annotation")
+        assert isinstance(body_map, BodyMap)
+        assert body_map.missing_locations() == [], "every one of the 28 front locations must be labelled"
+        for hand in HANDS:
+            assert body_map.limbs.get(hand), f"the body map names no bodies for the touching limb {hand}"
+        assert BodyMap.from_dict(json.loads(json.dumps(body_map.to_dict()))) == body_map
+
+    def test_contacts_name_labelled_bodies(self, job, body_map):
+        """Every body that /touch/contacts names is labelled or part of a touching limb: the labelling covers
+        the body, so no touch goes unannotated."""
+        from mcap.reader import make_reader
+
+        from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC
+
+        report, out = job
+        if body_map is None or CONTACTS_TOPIC not in report["streams"]:
+            pytest.skip("no body map or no /touch/contacts stream")
+        known = body_map.bodies() | {b for members in body_map.limbs.values() for b in members}
+        named: set[str] = set()
+        with open(out / "streams.mcap", "rb") as fh:
+            for _, channel, message in make_reader(fh).iter_messages(topics=[CONTACTS_TOPIC, HAND_VIEW_TOPIC]):
+                data = json.loads(message.data)
+                if channel.topic == HAND_VIEW_TOPIC:
+                    for eye in data["eyes"].values():
+                        for view in eye.values():
+                            assert {"in_view", "occluded", "distance_m", "area_px"} <= set(view)
+                    continue
+                for contact in data["contacts"]:
+                    assert len(contact["bodies"]) == 2 and len(contact["points"]) == 2
+                    named |= set(contact["bodies"])
+        unlabelled = sorted(named - known - {"floor", "world"})
+        assert not unlabelled, f"/touch/contacts names bodies the body map does not label: {unlabelled}"
+        assert "annotations" in report and report["annotations"]["self_touch"] is not None
+
     def test_unknown_embodiment_names_the_available_ones(self):
         from egosim.errors import InputError
         from egosim.pipeline import run_retarget

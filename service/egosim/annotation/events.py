@@ -1,0 +1,132 @@
+"""Per-frame contact state → touch episodes, and per-frame booleans → bouts (shared with hand regard).
+
+Per limb: a frame is touching when some location presses with at least `onset_force_n` to start a bout, and
+keeps touching while it presses with at least `offset_force_n` (hysteresis: a bout does not flicker on a force
+that wavers around one threshold; bodies without forces count every contact). Gaps shorter than `merge_gap_s`
+are bridged (a hand lifting for a frame is the same touch); bouts shorter than `min_duration_s` are dropped
+(López et al.: touches longer than 280 ms). Times follow TinyTouch: onset = the first touching frame, offset =
+the first frame after it (duration = OFF − ON frames / fps).
+
+The bout's path is the sequence of locations that carried the most force, one entry per stint (stints
+shorter than `path_min_frames` are the hand crossing a zone border, not a move to it); its first entry is the
+location the distributions count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from egosim.annotation.contacts import FrameState
+from egosim.annotation.episodes import TOUCH, Episode
+from egosim.bodymap import LIMBS
+
+
+@dataclass(frozen=True)
+class EventOptions:
+    min_duration_s: float = 0.28
+    merge_gap_s: float = 0.12
+    onset_force_n: float = 0.0
+    offset_force_n: float = 0.0
+    path_min_frames: int = 2
+
+    def __post_init__(self) -> None:
+        if self.min_duration_s < 0 or self.merge_gap_s < 0:
+            raise ValueError("min_duration_s and merge_gap_s must be ≥ 0")
+        if self.offset_force_n > self.onset_force_n:
+            raise ValueError("offset_force_n must not exceed onset_force_n (hysteresis keeps a bout on below the onset)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def bouts(active: np.ndarray, frame_s: float, merge_gap_s: float, min_duration_s: float) -> list[tuple[int, int]]:
+    """(start, stop) frame ranges (stop exclusive) of True runs, gaps < `merge_gap_s` bridged, runs shorter than
+    `min_duration_s` dropped."""
+    flags = np.asarray(active, dtype=bool)
+    if not flags.any():
+        return []
+    edges = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    runs = list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
+    gap_frames = merge_gap_s / frame_s
+    merged = [runs[0]]
+    for start, stop in runs[1:]:
+        if start - merged[-1][1] < gap_frames - 1e-9:
+            merged[-1] = (merged[-1][0], stop)
+        else:
+            merged.append((start, stop))
+    return [(a, b) for a, b in merged if (b - a) * frame_s >= min_duration_s - 1e-9]
+
+
+def _pressing(states: Sequence[FrameState], limb: str, options: EventOptions) -> np.ndarray:
+    """Touching frames of one limb, with the force hysteresis."""
+    active = np.zeros(len(states), dtype=bool)
+    on = False
+    for t, state in enumerate(states):
+        cells = state.get(limb) or {}
+        forces = [c["force"] for c in cells.values()]
+        if not cells:
+            on = False
+        elif any(f is None for f in forces):
+            on = True
+        else:
+            on = max(forces) >= (options.offset_force_n if on else options.onset_force_n)
+        active[t] = on
+    return active
+
+
+def _dominant(cells: dict[str, dict[str, Any]]) -> str | None:
+    if not cells:
+        return None
+    return max(sorted(cells), key=lambda loc: (cells[loc]["force"] or 0.0, cells[loc]["taxels"] or 0))
+
+
+def _path(states: Sequence[FrameState], limb: str, start: int, stop: int, min_frames: int) -> tuple[str, ...]:
+    stints: list[list[Any]] = []  # [location, frames]
+    for t in range(start, stop):
+        loc = _dominant(states[t].get(limb) or {})
+        if loc is None:
+            continue
+        if stints and stints[-1][0] == loc:
+            stints[-1][1] += 1
+        else:
+            stints.append([loc, 1])
+    kept = [s for s in stints if s[1] >= min_frames] or stints[:1]
+    path: list[str] = []
+    for loc, _ in kept:
+        if not path or path[-1] != loc:
+            path.append(loc)
+    return tuple(path)
+
+
+def touch_episodes(
+    states: Sequence[FrameState], timestamps: np.ndarray, options: EventOptions | None = None
+) -> list[Episode]:
+    """Every limb's touch episodes in a session's per-frame contact states."""
+    options = options or EventOptions()
+    times = np.asarray(timestamps, dtype=float)
+    if len(times) == 0:
+        return []
+    frame_s = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    end = times[-1] + frame_s
+    episodes = []
+    for limb in LIMBS:
+        for start, stop in bouts(_pressing(states, limb, options), frame_s, options.merge_gap_s, options.min_duration_s):
+            path = _path(states, limb, start, stop, options.path_min_frames)
+            if not path:
+                continue
+            forces = [c["force"] for t in range(start, stop) for c in (states[t].get(limb) or {}).values()]
+            taxels = [c["taxels"] for t in range(start, stop) for c in (states[t].get(limb) or {}).values()]
+            known_forces = [f for f in forces if f is not None]
+            known_taxels = [n for n in taxels if n is not None]
+            data = {"frames": stop - start}
+            if known_forces:
+                data["peak_force_n"] = round(max(known_forces), 6)
+            if known_taxels:
+                data["max_taxels"] = int(max(known_taxels))
+            episodes.append(Episode(limb, float(times[start]), float(times[stop]) if stop < len(times) else float(end),
+                                    path, TOUCH, data))  # fmt: skip
+    return sorted(episodes, key=lambda e: (e.onset_s, e.limb))
