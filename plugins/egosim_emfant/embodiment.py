@@ -12,9 +12,10 @@ from egosim.calibration import BodyCalibration
 from egosim.errors import InputError
 from egosim.keypoints import BODY_25
 from egosim.plausibility import still_frames
-from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 from egosim.spectrum import AUTO, noise_cutoff_hz
 
+from egosim_emfant.annotation import body_map as emfant_body_map
 from egosim_emfant.demo_motion import lowest_point
 from egosim_emfant.ik import MIN_KEYPOINTS, KeypointIK
 from egosim_emfant.manifest import MANIFEST
@@ -217,6 +218,11 @@ class EmfantEmbodiment(Embodiment):
             mujoco.mj_kinematics(m, d)
             low = min(low, lowest_point(m, d))
         return float(low - 0.001)
+
+    # -- annotation ---------------------------------------------------------------------------------------------
+    def body_map(self) -> BodyMap:
+        """The 17 segments cut into TinyTouch's locations at this infant's own lengths (`annotation.body_map`)."""
+        return emfant_body_map(self.kinematic.layout)
 
     # -- replay -----------------------------------------------------------------------------------------------
     def replay(

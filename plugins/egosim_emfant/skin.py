@@ -126,6 +126,7 @@ class Skin:
     def __post_init__(self) -> None:
         self._members = {b: np.flatnonzero(self.body == b) for b in np.unique(self.body)}
         self._trees = {b: cKDTree(self.pos[idx]) for b, idx in self._members.items()}
+        self._skinned = np.array(sorted(self._trees), dtype=np.int64)
 
     @property
     def count(self) -> int:
@@ -135,36 +136,49 @@ class Skin:
         return {self.body_names[b]: len(idx) for b, idx in self._members.items()}
 
     def touch(
-        self, m: mujoco.MjModel, d: mujoco.MjData, contacts: np.ndarray, self_touch_only: bool = False
+        self,
+        m: mujoco.MjModel,
+        d: mujoco.MjData,
+        contacts: np.ndarray,
+        self_touch_only: bool = False,
+        counts: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
         """Spread contact normal forces onto receptors: (active ids, forces N, per-body totals N).
 
-        `contacts` is `tracking.contact_table` output; `d` must hold the kinematics of that instant.
+        `contacts` is `tracking.contact_table` output; `d` must hold the kinematics of that instant. `counts`,
+        an int array (len(contacts), 2) when given, receives per contact the receptors it lit on each of its two
+        bodies (−1 where that body has no skin: the floor, the mattress).
         """
         totals: dict[str, float] = {}
+        if counts is not None and len(contacts):
+            bodies = m.geom_bodyid[contacts[:, :2].astype(np.int64)]
+            counts[:] = np.where(np.isin(bodies, self._skinned), 0, -1)
         if len(contacts) == 0:
             return np.zeros(0, dtype=np.int64), np.zeros(0), totals
         values = np.zeros(len(self.body))
-        for row in contacts:
+        for k, row in enumerate(contacts):
             g1, g2 = int(row[0]), int(row[1])
             b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
             fn = float(row[9])
             if fn <= 1e-9 or (self_touch_only and (_environment(m, b1) or _environment(m, b2))):
                 continue
             pos, n, dist = row[2:5], row[5:8], float(row[8])
-            for body, point, outward in ((b1, pos - n * dist / 2, n), (b2, pos + n * dist / 2, -n)):
+            for j, (body, point, outward) in enumerate(((b1, pos - n * dist / 2, n), (b2, pos + n * dist / 2, -n))):
                 if body not in self._trees:
                     continue
                 rot = d.xmat[body].reshape(3, 3)
                 p_local = (point - d.xpos[body]) @ rot
                 n_local = outward @ rot
-                self._spread(body, p_local, n_local, fn, values)
+                lit = self._spread(body, p_local, n_local, fn, values)
+                if counts is not None:
+                    counts[k, j] = lit
                 name = self.body_names[body]
                 totals[name] = totals.get(name, 0.0) + fn
         ids = np.flatnonzero(values > 0)
         return ids, values[ids], totals
 
-    def _spread(self, body: int, p: np.ndarray, n: np.ndarray, force: float, out: np.ndarray) -> None:
+    def _spread(self, body: int, p: np.ndarray, n: np.ndarray, force: float, out: np.ndarray) -> int:
+        """Add one contact's force to `out`; returns how many receptors got a share."""
         s = self.spacing[body]
         members = self._members[body]
         tree = self._trees[body]
@@ -180,6 +194,7 @@ class Skin:
             w[np.argmin(dist)] = 1.0
         w /= w.sum()
         np.add.at(out, members[near], force * w)
+        return int(np.count_nonzero(w))
 
 
 def _environment(m: mujoco.MjModel, body: int) -> bool:

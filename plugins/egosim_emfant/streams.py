@@ -4,6 +4,8 @@ Topics: `/tf` (world → each of the 17 segments), `/proprioception/joints` (37 
 `/proprioception/muscles` (162 muscle-tendon lengths, velocities, muscle forces), `/touch/skin` (per-segment
 totals plus the sparse active receptors), `/vestibular/imu` (head accelerometer and gyro), `/vision/left` and
 `/vision/right` (90° eyes). Touch is expanded from the logged contacts (never 5,000 floats per message).
+Behaviour annotation (CONTRACT §8): `/touch/contacts` (every contact, labelled by `annotation.body_map`) with
+touch, `/vision/hands` (each hand in each eye, from the kinematics, every sample) with vision or touch.
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from egosim.plugin import Progress, StreamSink, no_progress
+from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Progress, StreamSink, no_progress
 
+from egosim_emfant.annotation import ContactMessages, HandViews, collision_table
 from egosim_emfant.model import InfantModel
 from egosim_emfant.skin import build_skin
 from egosim_emfant.tracking import Recording
@@ -48,9 +51,17 @@ def write_streams(
     elif "touch" in modalities:
         details["touch"] = "skipped: skin_sensors is 0"
     renderer, vision_every = _vision_setup(m, modalities, options, rec, details)
+    # the contact stream reuses the tracker's logged contacts (solver forces); without them (skin off) one
+    # collision pass per sample finds where the body touches, with no force
+    contacts = ContactMessages(m) if "touch" in modalities else None
+    hand_views = None
+    if ("vision" in modalities or "touch" in modalities) and HandViews.available(m):
+        hand_views = HandViews(m, int(options["vision_size"]))
     muscle_names = [m.actuator(i).name for i in range(sim.n_muscles)]
     active_total = 0
-    spent = dict.fromkeys(("kinematics", *(x for x in MODALITY_ORDER if x in modalities)), 0.0)
+    parts = (*(x for x in MODALITY_ORDER if x in modalities), *(["contacts"] if contacts else []),
+             *(["hand_view"] if hand_views else []))  # fmt: skip
+    spent = dict.fromkeys(("kinematics", *parts), 0.0)
     clock = time.perf_counter()
 
     def lap(part: str) -> None:
@@ -76,8 +87,10 @@ def write_streams(
                 message["actuators"] = muscle_names
             sink.write_json("/proprioception/muscles", ts, message)
             lap("proprioception")
+        taxels = None
         if skin is not None:
-            ids, values, totals = skin.touch(m, d, rec.contacts[i], bool(options["self_touch_only"]))
+            taxels = np.zeros((len(rec.contacts[i]), 2), dtype=np.int64)
+            ids, values, totals = skin.touch(m, d, rec.contacts[i], bool(options["self_touch_only"]), taxels)
             active_total += len(ids)
             sink.write_json("/touch/skin", ts, {
                 "sensors": skin.count,
@@ -86,6 +99,13 @@ def write_streams(
                 "active_force_n": _list(values, 6),
             })  # fmt: skip
             lap("touch")
+        if contacts is not None:
+            table = rec.contacts[i] if rec.contacts else collision_table(m, d)
+            sink.write_json(CONTACTS_TOPIC, ts, contacts.message(d, table, taxels))
+            lap("contacts")
+        if hand_views is not None:
+            sink.write_json(HAND_VIEW_TOPIC, ts, hand_views.message(d))
+            lap("hand_view")
         if "vestibular" in modalities:
             acc, gyro = rec.vestibular[i, :3], rec.vestibular[i, 3:6]
             sink.write_json("/vestibular/imu", ts, {"frame_id": "head", "linear_acceleration": _list(acc, 5),

@@ -22,7 +22,8 @@ def hand_in_view(
     hand_radius_m: float,
 ) -> dict[str, float | bool]:
     """``in_view`` (the hand's centre projects inside the image, in front of the eye), ``distance_m`` and
-    ``area_px`` (the projected disc clipped to nothing when out of view; an estimate, not a rendered count)."""
+    ``area_px`` (the projected disc, at most the whole image, 0 when out of view; an estimate, not a rendered
+    count)."""
     local = np.asarray(eye_rotation, dtype=float).T @ (np.asarray(hand_centre, dtype=float) - eye_position)
     distance = float(np.linalg.norm(local))
     depth = -float(local[2])
@@ -36,5 +37,6 @@ def hand_in_view(
     return {
         "in_view": bool(inside),
         "distance_m": round(distance, 6),
-        "area_px": round(math.pi * radius_px**2, 3) if inside else 0.0,
+        # a hand at the eye covers at most the whole picture
+        "area_px": round(min(math.pi * radius_px**2, float(width * height)), 3) if inside else 0.0,
     }
