@@ -119,8 +119,41 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
         progress=_progress_printer(sys.stderr.isatty() and not args.json),
         import_seconds=import_seconds,
+        coding=_read_coding(args.coding, args.coding_fps, _seconds(session.timestamps)),
     )
     _print_json(top_level(report))
+    return 0
+
+
+def _seconds(timestamps) -> float:
+    """A recording's length: first to last frame plus one frame."""
+    times = [float(t) for t in timestamps]
+    return times[-1] - times[0] + (times[1] - times[0]) if len(times) > 1 else 0.0
+
+
+def _read_coding(paths: Sequence[str] | None, fps: float | None, session_seconds: float | None = None):
+    """An expert coding from files (egosim.coding), checked against the session's length; None without files."""
+    if not paths:
+        return None
+    from egosim.coding import check_duration, read_coding
+
+    coding = read_coding(paths, fps=fps)
+    if session_seconds is not None:
+        check_duration(coding, session_seconds)
+    return coding
+
+
+def cmd_annotate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from egosim.annotation.offline import annotate_result, read_states, summary_line
+
+    if args.min_duration_ms < 0:
+        raise InputError(f"--min-duration-ms {args.min_duration_ms:g} must be ≥ 0 (280 is the seed paper's rule)")
+    result_dir = Path(args.result_dir)
+    coding = _read_coding(args.coding, args.fps, _seconds(read_states(result_dir)[0]) if args.coding else None)
+    result = annotate_result(result_dir, coding, Path(args.out), min_duration_s=args.min_duration_ms / 1000.0)
+    _print_json(summary_line(result))
     return 0
 
 
@@ -149,6 +182,14 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     print(f"{'name':<12} {'version':<10} {'status':<9} {'modalities':<42} error")
     for r in rows:
         print(f"{r['name']:<12} {r['version']:<10} {r['status']:<9} {','.join(r['modalities']):<42} {r.get('error', '')}")
+    return 0
+
+
+def cmd_coding_import(args: argparse.Namespace) -> int:
+    from egosim.coding import import_files
+
+    _print_json(import_files(args.files, output=args.output, fps=args.fps, format=args.format, template=args.template,
+                             convention=args.convention, min_duration_ms=args.min_duration_ms, source=args.source))  # fmt: skip
     return 0
 
 
@@ -201,7 +242,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="embodiment option (repeatable)")
     p.add_argument("--cutoff-hz", type=float, dest="cutoff_hz", help="zero-phase low-pass cut-off before retargeting")
     p.add_argument("--json", action="store_true", help="no progress bar")
+    p.add_argument("--coding", nargs="+", metavar="FILE", help="an expert's coding of this session (TinyTouch, "
+                   "Datavyu or plain CSV): the report's annotations then compare with it")  # fmt: skip
+    p.add_argument("--coding-fps", type=float, dest="coding_fps", help="frame rate of a coding that does not say")
     p.set_defaults(func=cmd_retarget)
+
+    p = sub.add_parser("annotate", help="self-touch and hand regard of a retarget output, compared with codings")
+    p.add_argument("result_dir", help="the --out folder of `egosim retarget` (streams.mcap + report.json)")
+    p.add_argument("--coding", nargs="+", metavar="FILE", help="expert coding file(s) to compare with")
+    p.add_argument("--fps", type=float, help="frame rate of a coding that does not say")
+    p.add_argument("--min-duration-ms", type=float, default=280.0, dest="min_duration_ms",
+                   help="shortest touch counted, ms (default 280, the seed paper's rule)")  # fmt: skip
+    p.add_argument("--out", required=True, help="output folder: annotations.json and the figures")
+    p.set_defaults(func=cmd_annotate)
 
     p = sub.add_parser("calibrate", help="print the body calibration estimated from a session")
     _add_input_arguments(p)
@@ -210,6 +263,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plugins", help="list embodiment plugins and their status")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_plugins)
+
+    p = sub.add_parser("coding", help="expert self-touch codings (TinyTouch, Datavyu, plain CSV); see docs/codings.md")
+    coding = p.add_subparsers(dest="coding_command", required=True, parser_class=_Parser)
+    p = coding.add_parser("import", help="read coding files of one recording, write egosim's coding JSON")
+    p.add_argument("files", nargs="+", metavar="FILE", help="coding files (several per-limb files merge)")
+    p.add_argument("--fps", type=float, help="frame rate when the files state none")
+    p.add_argument("--format", help="force the format: tinytouch-export, tinytouch-per-limb, tinytouch-unified, "
+                   "tinytouch-sorted, datavyu, plain-csv")  # fmt: skip
+    p.add_argument("--template", choices=["default", "new-template"], help="TinyTouch template when the zone names fit both")
+    p.add_argument("--convention", choices=["anatomical", "mirrored"], help="left/right reading of numbered zones when no program version says")
+    p.add_argument("--min-duration-ms", type=float, default=0.0, dest="min_duration_ms", help="drop shorter touches (default 0: as coded)")
+    p.add_argument("--source", choices=["manual", "reviewed"], default="manual", help="reviewed: an expert's corrections of detections")
+    p.add_argument("-o", "--output", required=True, help="output JSON (the coding and its summary)")
+    p.set_defaults(func=cmd_coding_import)
 
     try:
         from egosim.server_cli import add_commands
