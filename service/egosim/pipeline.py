@@ -117,6 +117,23 @@ def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted) -
         sink.write_points("/keypoints/retargeted", t_ns, session.names, retargeted.keypoints[t])
 
 
+#: The detected touches as TinyTouch opens them (`<video>_export.csv` + `<video>_metadata.json`), so an expert
+#: validates them in their own tool and sends them back as a reviewed coding (docs/annotation.md).
+TOUCH_EXPORT = "self_touch_export.csv"
+
+
+def _touch_exports(annotated, out: Path, fps: float, n_frames: int) -> list[tuple[Path, Path]]:
+    """Write the TinyTouch export of the detected touches under a temporary folder; (temporary, final) paths."""
+    if annotated.states is None:
+        return []
+    from egosim.coding import write_tinytouch
+
+    staging = out / ".exports.tmp"
+    staging.mkdir(exist_ok=True)
+    write_tinytouch(annotated.coding, staging / TOUCH_EXPORT, fps=fps, n_frames=n_frames)
+    return [(p, out / p.name) for p in sorted(staging.iterdir())]
+
+
 def run_retarget(
     session: Session | Session2D,
     embodiment: str,
@@ -277,7 +294,12 @@ def run_retarget(
     report["timings"] = watch.report()
     tmp_report = out / ".report.json.tmp"
     tmp_report.write_text(json.dumps(report, indent=2, allow_nan=False))
+    exports = _touch_exports(annotated, out, session.fps, session.n_frames) if annotated is not None else []
     os.replace(tmp_mcap, out / "streams.mcap")
+    for tmp, final in exports:
+        os.replace(tmp, final)
+    if exports:
+        exports[0][0].parent.rmdir()
     os.replace(tmp_report, out / "report.json")
     progress(1.0, "done")
     return report

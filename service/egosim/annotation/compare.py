@@ -180,7 +180,8 @@ def compare(
         return {
             "events": event_scores(det.touches(), touches_c, LIMBS, onset_tolerance_s),
             "kappa": _kappas(det.touches(), touches_c, LIMBS, n_frames, frame_s),
-            "hand_regard_events": event_scores(det.regards(), regards_c, HANDS, onset_tolerance_s) if regards_c or det.regards() else None,
+            # hand regard is compared only where it was coded (TinyTouch and Datavyu files do not code it)
+            "hand_regard_events": event_scores(det.regards(), regards_c, HANDS, onset_tolerance_s) if regards_c else None,
             "hand_regard_kappa": _kappas(det.regards(), regards_c, HANDS, n_frames, frame_s) if regards_c else None,
         }  # fmt: skip
 

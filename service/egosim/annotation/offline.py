@@ -75,6 +75,13 @@ def annotate_result(
     if series:
         figures = distribution_figure(series, out_dir / "self_touch_regions")
         result["figures"] = [p.name for p in figures]
+    if states is not None:  # the detections in the experts' own tools, to validate rather than code anew
+        from egosim.coding import write_datavyu, write_tinytouch
+
+        fps = annotated.coding.fps or 25.0
+        write_tinytouch(annotated.coding, out_dir / "self_touch_export.csv", fps=fps, n_frames=len(times))
+        result["exports"] = ["self_touch_export.csv", "self_touch_metadata.json",
+                             *(p.name for p in write_datavyu(annotated.coding, out_dir, "self_touch"))]  # fmt: skip
     (out_dir / "annotations.json").write_text(json.dumps(result, indent=2, allow_nan=False))
     return result
 
