@@ -13,6 +13,10 @@ ROUTES = [
 ]
 
 
+#: a manual coding of the 2 s test session (plain CSV)
+CODING = b"limb,location,onset,offset,behaviour\nLH,5L,0.1,0.6,touch\nRH,13R,0.4,1.2,touch\n"
+
+
 def _fill(path: str, ids: dict[str, str]) -> str:
     return path.format(**ids)
 
@@ -21,9 +25,11 @@ def _fill(path: str, ids: dict[str, str]) -> str:
 def lab_a_objects(embedded, session_file, stick_plugin, wait_job, upload_file):
     with embedded.client("a") as client:
         sid = upload_file(client, session_file).json()["id"]
+        coding = client.post(f"/api/v1/sessions/{sid}/codings", files=[("files", ("coding.csv", CODING, "text/csv"))])
+        assert coding.status_code == 201, coding.text
         job = wait_job(client, client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin}).json()["id"])
-    assert job["status"] == "succeeded"
-    return {"session_id": sid, "job_id": job["id"], "name": "report.json"}
+    assert job["status"] == "succeeded" and job["coding_id"] == coding.json()["id"]
+    return {"session_id": sid, "job_id": job["id"], "name": "report.json", "coding_id": job["coding_id"]}
 
 
 def test_every_route_is_covered():
@@ -63,7 +69,11 @@ def test_other_labs_ids_are_404(embedded, lab_a_objects, method, path):
     assert r.status_code == 404, (method, path, r.status_code, r.text)
     with embedded.client("a") as client:  # and the owner still sees it (the 404 was about tenancy)
         if method == "GET":
-            assert client.request(method, _fill(path, lab_a_objects)).status_code == 200
+            mine = client.request(method, _fill(path, lab_a_objects))
+            if path.endswith("/comparison") and mine.status_code == 404:  # an embodiment without a body map
+                assert not mine.json()["detail"].startswith("no job"), mine.text  # detects nothing to compare
+            else:
+                assert mine.status_code == 200, (path, mine.text)
 
 
 def test_other_labs_data_is_not_listed(embedded, lab_a_objects):

@@ -169,7 +169,7 @@ def test_annotations_from_the_streams_are_rows(embedded, session_file, stick_plu
         r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "options": {"face_touch_m": 10.0}})
         job = wait_job(client, r.json()["id"])
         assert job["status"] == "succeeded", job
-        rows = client.get(f"/api/v1/jobs/{job['id']}/annotations").json()
+        rows = client.get(f"/api/v1/jobs/{job['id']}/markers").json()
     assert job["report"]["streams"]["/annotations/hand_to_face"] == len(rows) == 2
     assert {r["label"] for r in rows} == {"RWrist near Nose", "LWrist near Nose"}
     for row in rows:

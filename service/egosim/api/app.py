@@ -12,7 +12,7 @@ from egosim import __version__
 from egosim.api.errors import COMMON_RESPONSES, install_error_handlers
 from egosim.api.guard import ApiKeyGuard
 from egosim.api.limits import BodySizeLimit
-from egosim.api.routes import artifacts, health, jobs, plugins, reports, sessions
+from egosim.api.routes import annotations, artifacts, health, jobs, plugins, reports, sessions
 from egosim.dashboard import mount_dashboard
 from egosim.db.migrate import ensure_schema
 from egosim.jobs.context import JobContext, default_worker_name
@@ -53,7 +53,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
     )
     install_error_handlers(app)
     app.include_router(health.router)
-    for module in (sessions, jobs, artifacts, plugins, reports):
+    for module in (sessions, jobs, artifacts, plugins, reports, annotations):
         app.include_router(module.router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
     mount_dashboard(app)  # static pages at /dashboard (and / redirecting there); not in the OpenAPI document
     app.add_middleware(ApiKeyGuard)  # runs after the size check: a refused key never makes us read a body

@@ -68,6 +68,10 @@ class JobCreate(BaseModel):
     modalities: list[Modality] | None = Field(None, description="default: what the embodiment offers (CONTRACT §1)")
     options: dict[str, Any] = Field(default_factory=dict, description="embodiment options (see GET /plugins)")
     frames: FrameRange | None = Field(None, description="retarget only frames [start, stop)")
+    coding_id: str | None = Field(
+        None, max_length=64,
+        description="a manual/reviewed coding of the session to compare with (default: the session's newest one)",
+    )
 
 
 class JobCreated(BaseModel):
@@ -91,6 +95,7 @@ class JobOut(_Out):
     started_at: datetime | None = None
     finished_at: datetime | None = None
     duration_s: float | None = None
+    coding_id: str | None = Field(None, description="the coding the job was compared with, if any")
 
 
 class JobList(BaseModel):
@@ -159,3 +164,75 @@ class Readiness(BaseModel):
 class Health(BaseModel):
     status: Literal["ok"]
     version: str
+
+
+# -- behaviour annotation (CONTRACT §8) ------------------------------------------------------------------
+AnnotationKind = Literal["self_touch", "hand_regard"]
+AnnotationSource = Literal["detected", "manual", "reviewed"]
+Limb = Literal["LH", "RH", "LF", "RF"]
+Region = Literal["head", "torso", "left_arm", "right_arm", "left_leg", "right_leg"]
+
+
+class HandRegardCounts(BaseModel):
+    episodes: int
+    seconds: float
+
+
+class CodingOut(_Out):
+    """An annotation set: a job's detected episodes or an uploaded coding, with its per-hand summary."""
+
+    id: str
+    session_id: str
+    job_id: str | None = Field(None, description="the job that detected it (source detected)")
+    source: AnnotationSource
+    format: str
+    fps: float | None = None
+    duration_s: float | None = None
+    files: list[str] = Field(default_factory=list, description="the uploaded files, as stored")
+    meta: dict[str, Any] = Field(default_factory=dict)
+    episodes: dict[str, int] = Field(description="touch episodes per limb (LH RH LF RF)")
+    distribution: dict[str, dict[str, float]] = Field(
+        description="per hand: fraction of its touch episodes whose first location lies in each region"
+    )
+    hand_regard: HandRegardCounts
+    event_count: int = Field(description="events (touch and hand-regard episodes) stored")
+    created_at: datetime
+    duplicate: bool = Field(False, description="true when the same files (and options) were uploaded before")
+
+
+class AnnotationEventOut(_Out):
+    id: int
+    set_id: str
+    session_id: str
+    job_id: str | None = None
+    source: AnnotationSource
+    kind: AnnotationKind
+    limb: str
+    location: str | None = Field(None, description="the first location touched (null for hand regard)")
+    region: str | None = None
+    locations: list[str] = Field(default_factory=list, description="every location, in the order reached")
+    onset_s: float
+    offset_s: float
+    duration_s: float
+    data: dict[str, Any] = Field(default_factory=dict)
+
+
+class CodingDetail(CodingOut):
+    events: list[AnnotationEventOut]
+
+
+class CodingList(BaseModel):
+    data: list[CodingOut]
+    count: int
+
+
+class AnnotationEventList(BaseModel):
+    data: list[AnnotationEventOut]
+    count: int
+
+
+class ComparisonOut(BaseModel):
+    job_id: str
+    coding_id: str | None = Field(None, description="the coding compared with (null if deleted since)")
+    detected_id: str | None = Field(None, description="the job's detected annotation set")
+    comparison: dict[str, Any] = Field(description="report.json → annotations.comparison")

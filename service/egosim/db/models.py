@@ -104,6 +104,10 @@ class Job(Base):
     #: wall time of the last attempt, seconds
     duration_s: Mapped[float | None] = mapped_column(Float, nullable=True)
     report: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    #: the manual/reviewed coding handed to the pipeline (pinned when the job is created, so a retry compares
+    #: against the same one). No ON DELETE rule: SQLite does not reflect one on a column added later, so deleting
+    #: a coding clears this first (api.routes.annotations). use_alter: annotation_sets.job_id points back here.
+    coding_id: Mapped[str | None] = mapped_column(ForeignKey("annotation_sets.id", use_alter=True), nullable=True)
 
 
 class Report(Base):
@@ -162,3 +166,62 @@ class Artifact(Base):
     size: Mapped[int] = mapped_column(BigInteger)
     media_type: Mapped[str] = mapped_column(String(100))
     sha256: Mapped[str] = mapped_column(String(64))
+
+
+ANNOTATION_SOURCES = ("detected", "manual", "reviewed")
+
+
+class AnnotationSet(Base):
+    """One set of behaviour episodes of a session (CONTRACT §8): detected by a job (`job_id` set), or an expert's
+    coding uploaded as files (manual) or corrected after review (reviewed). Immutable once written."""
+
+    __tablename__ = "annotation_sets"
+    __table_args__ = (
+        Index("ix_annotation_sets_session_created", "session_id", "created_at"),
+        # the same files with the same options uploaded twice give the same set (NULL for detected sets)
+        UniqueConstraint("session_id", "upload_key", name="uq_annotation_sets_session_upload"),
+    )
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    session_id: Mapped[str] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"))
+    job_id: Mapped[str | None] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), nullable=True, index=True)
+    source: Mapped[str] = mapped_column(String(16))  # one of ANNOTATION_SOURCES
+    format: Mapped[str] = mapped_column(String(64), default="")
+    fps: Mapped[float | None] = mapped_column(Float, nullable=True)
+    duration_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    meta: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    #: the uploaded files' names (as stored), empty for detected sets
+    files: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    #: episode counts and per-hand distributions, computed once (sets never change) so listings need no events
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    upload_key: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    storage_key: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class AnnotationEvent(Base):
+    """One episode of a set as a row: a touch (with the locations reached) or a hand regard, in session seconds."""
+
+    __tablename__ = "annotation_events"
+    __table_args__ = (
+        Index("ix_annotation_events_set_onset", "set_id", "onset_s"),
+        Index("ix_annotation_events_set_limb", "set_id", "limb", "onset_s"),
+        Index("ix_annotation_events_set_region", "set_id", "region", "onset_s"),
+        Index("ix_annotation_events_lab_limb", "lab_id", "limb"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    set_id: Mapped[str] = mapped_column(ForeignKey("annotation_sets.id", ondelete="CASCADE"))
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(16))  # self_touch | hand_regard
+    limb: Mapped[str] = mapped_column(String(4))  # LH RH LF RF
+    #: the first location touched (what distributions count) and its region; NULL for hand regard
+    location: Mapped[str | None] = mapped_column(String(8), nullable=True)
+    region: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    #: every location in the order the limb reached it
+    path: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    onset_s: Mapped[float] = mapped_column(Float)
+    offset_s: Mapped[float] = mapped_column(Float)
+    duration_s: Mapped[float] = mapped_column(Float)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)

@@ -22,7 +22,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError
 from egosim.db.models import Job, SessionRecord, utcnow
 from egosim.errors import EgosimError, InputError
 from egosim.jobs.context import JobContext
-from egosim.jobs.results import describe_files, record_results
+from egosim.jobs.results import coding_of, describe_files, record_results
 
 log = logging.getLogger("egosim.jobs")
 
@@ -202,6 +202,9 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
         frames = (job.frame_start, job.frame_stop) if job.frame_start is not None or job.frame_stop is not None else None
         age_months = record.age_months
         session_path = ctx.storage.session_path(record.storage_key)
+        # The coding pinned at creation, read from its stored events (exactly what was accepted at upload);
+        # None when the job has none or it was deleted since: the job then runs without a comparison.
+        coding = coding_of(db, job.coding_id) if job.coding_id else None
     registry.get(embodiment)  # InputError naming the available ones if it vanished since the job was created
     run.progress(0.0, "loading session")
     started = time.perf_counter()
@@ -211,7 +214,7 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
         age_months = session.subject.age_months
     return run_retarget(
         session, embodiment, workspace, modalities=modalities, frames=frames, options=options,
-        age_months=age_months, progress=run.progress, import_seconds=import_seconds,
+        age_months=age_months, progress=run.progress, import_seconds=import_seconds, coding=coding,
     )
 
 

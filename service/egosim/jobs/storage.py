@@ -65,6 +65,21 @@ class Storage(abc.ABC):
     def delete_session(self, key: str) -> None: ...
 
     @abc.abstractmethod
+    def put_coding(self, session_id: str, set_id: str, folder: Path) -> str:
+        """Move a folder of uploaded coding files (safe names only) into storage; returns its key."""
+
+    @abc.abstractmethod
+    def coding_files(self, key: str) -> list[Path]:
+        """Local paths of a stored coding's files."""
+
+    @abc.abstractmethod
+    def delete_coding(self, key: str) -> None: ...
+
+    @abc.abstractmethod
+    def delete_codings(self, session_id: str) -> None:
+        """Remove every stored coding of a session (the session is being deleted)."""
+
+    @abc.abstractmethod
     def job_workspace(self, job_id: str) -> Path:
         """A fresh empty folder private to one attempt of a job."""
 
@@ -99,11 +114,12 @@ class Storage(abc.ABC):
 
 
 class LocalStorage(Storage):
-    """Files under one root folder: ``sessions/<id>.npz``, ``jobs/<id>/<name>``, ``work/<id>.<attempt-uuid>/``."""
+    """Files under one root folder: ``sessions/<id>.npz``, ``codings/<session-id>/<set-id>/<name>``,
+    ``jobs/<id>/<name>``, ``work/<id>.<attempt-uuid>/``."""
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
         self.root = Path(root).resolve()
-        for sub in ("sessions", "jobs", "work", "uploads"):
+        for sub in ("sessions", "codings", "jobs", "work", "uploads"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
     @property
@@ -123,6 +139,30 @@ class LocalStorage(Storage):
 
     def delete_session(self, key: str) -> None:
         self.session_path(key).unlink(missing_ok=True)
+
+    def put_coding(self, session_id: str, set_id: str, folder: Path) -> str:
+        for path in folder.iterdir():
+            _check_name(path.name)
+        key = f"codings/{_check_id(session_id)}/{_check_id(set_id)}"
+        (self.root / key).parent.mkdir(exist_ok=True)
+        os.replace(folder, self.root / key)  # one rename: all files or none
+        return key
+
+    def _coding_dir(self, key: str) -> Path:
+        parts = key.split("/")
+        if len(parts) != 3 or parts[0] != "codings":
+            raise ValueError(f"not a coding key: {key!r}")
+        return self.root / "codings" / _check_id(parts[1]) / _check_id(parts[2])
+
+    def coding_files(self, key: str) -> list[Path]:
+        folder = self._coding_dir(key)
+        return sorted(p for p in folder.iterdir() if p.is_file() and _SAFE_NAME.match(p.name)) if folder.is_dir() else []
+
+    def delete_coding(self, key: str) -> None:
+        shutil.rmtree(self._coding_dir(key), ignore_errors=True)
+
+    def delete_codings(self, session_id: str) -> None:
+        shutil.rmtree(self.root / "codings" / _check_id(session_id), ignore_errors=True)
 
     def _job_dir(self, job_id: str) -> Path:
         return self.root / "jobs" / _check_id(job_id)

@@ -57,10 +57,13 @@ def create_job(lab: LabDep, db: DbDep, ctx: ContextDep, dispatcher: DispatcherDe
     _validate(body)
     if body.frames and body.frames.start is not None and body.frames.start >= session.frames:
         raise InputError(f"frames.start {body.frames.start} is past the session's {session.frames} frames")
+    from egosim.api.routes.annotations import coding_for_job  # that module builds on this one
+
     job = Job(
         lab_id=lab.id, session_id=session.id, embodiment=body.embodiment, modalities=body.modalities, options=body.options,
         frame_start=body.frames.start if body.frames else None, frame_stop=body.frames.stop if body.frames else None,
         max_attempts=ctx.settings.job_max_attempts, message="queued",
+        coding_id=coding_for_job(db, lab.id, session, body.coding_id),
     )
     db.add(job)
     db.commit()  # the row exists before any worker can see the message
@@ -120,8 +123,10 @@ def cancel_job(lab: LabDep, db: DbDep, job_id: str) -> JobOut:
     return JobOut.model_validate(job)
 
 
-@router.get("/{job_id}/annotations", response_model=list[AnnotationOut], responses=_ERRORS)
-def list_annotations(lab: LabDep, db: DbDep, job_id: str) -> list[AnnotationOut]:
+@router.get("/{job_id}/markers", response_model=list[AnnotationOut], responses=_ERRORS)
+def list_markers(lab: LabDep, db: DbDep, job_id: str) -> list[AnnotationOut]:
+    """Time-ranged markers: the plugin's own ``/annotations/…`` stream messages and flagged frame ranges (the
+    self-touch and hand-regard events are GET /jobs/{id}/annotations)."""
     job = owned_job(db, lab.id, job_id)
     rows = db.scalars(select(Annotation).where(Annotation.job_id == job.id).order_by(Annotation.id)).all()
     return [AnnotationOut.model_validate(r) for r in rows]

@@ -180,7 +180,7 @@ def get_session(lab: LabDep, db: DbDep, session_id: str) -> SessionOut:
 
 @router.delete("/{session_id}", status_code=204, responses=_ERRORS, response_class=Response)
 def delete_session(lab: LabDep, db: DbDep, ctx: ContextDep, session_id: str) -> Response:
-    """Delete a session with its jobs and their artifacts (running jobs are cancelled first)."""
+    """Delete a session with its jobs and their artifacts, and its codings (running jobs are cancelled first)."""
     record = owned_session(db, lab.id, session_id)
     job_ids = list(db.scalars(select(Job.id).where(Job.session_id == record.id)))
     db.execute(update(Job).where(Job.session_id == record.id, Job.status.in_(("queued", "running"))).values(status="cancelled"))
@@ -188,5 +188,6 @@ def delete_session(lab: LabDep, db: DbDep, ctx: ContextDep, session_id: str) -> 
     db.commit()
     for job_id in job_ids:
         ctx.storage.delete_job(job_id)
+    ctx.storage.delete_codings(record.id)  # the uploaded coding files (their rows went with the session)
     ctx.storage.delete_session(record.storage_key)
     return Response(status_code=204)
