@@ -30,6 +30,7 @@ MANIFEST = Manifest(
         "solver_iterations": 50,  # PyBullet constraint-solver iterations per physics step (its default: 50)
         "skin_radius": 0.01,  # ray length along each taxel normal (pyCub: 1 cm)
         "self_touch_only": False,  # ignore taxel rays that hit anything but the robot itself (e.g. the floor)
+        "contact_distance": 0.005,  # metres: links this close count as touching on /touch/contacts
         "floor": True,  # a floor plane under the lowest body point
         "floor_height": None,  # metres in the world frame; None = estimated from the retargeted motion
         "vision_width": 64,

@@ -3,6 +3,8 @@
 The base follows the retargeted root pose kinematically (reset every frame; pyCub's robot is fixed-base too);
 every movable joint is position-controlled towards its target with the URDF's force limits (fingers held at 0,
 eyes at 0 or fixating). Each session frame runs `physics_hz / fps` physics steps, then the sensors are read.
+With touch it also writes `/touch/contacts` (`contacts`) and, with touch or vision, `/vision/hands`
+(`vision.HandViews`) for behaviour annotation; the links are labelled by `bodymap`.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ from typing import Any
 
 import numpy as np
 import pybullet as pb
-from egosim.plugin import Progress, Retargeted, StreamSink
+from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Progress, Retargeted, StreamSink
 from scipy.spatial.transform import Rotation
 
 from . import data
+from .contacts import ContactFinder
 from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
 from .skin import Skin
-from .vision import EyeCameras, anaglyph, load_renderer
+from .vision import EyeCameras, HandViews, anaglyph, load_renderer
 
 FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
 _SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
@@ -59,6 +62,9 @@ class Replayer:
         self.body_ids = [self.joint_index[j] for j in BODY_JOINTS]
         self.tf_links = [n for n in self.link_index if not any(s in n for s in _SKIP_TF)]
         self.floor: int | None = None
+        self.contacts = ContactFinder(
+            pb, self.client, self.robot, self.link_index, float(self.options["contact_distance"])
+        )
 
     # -- scene ---------------------------------------------------------------------------------------------
     def _add_floor(self, height: float) -> int:
@@ -139,10 +145,15 @@ class Replayer:
             skin = Skin(pb, c, self.robot, self.link_index, self.files.skin_clouds, float(o["skin_radius"]),
                         bool(o["self_touch_only"]), other_bodies=(self.floor,) if self.floor is not None else ())  # fmt: skip
         cams = None
-        if "vision" in want or o["fixate"] != "none":
+        if want & {"vision", "touch"} or o["fixate"] != "none":  # touch too: hand regard needs the eyes' poses
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
                               int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits,
                               renderer=self._renderer[0])  # fmt: skip
+        hand_views = (
+            HandViews(pb, c, self.robot, self.link_index, cams)
+            if cams is not None and want & {"vision", "touch"}
+            else None
+        )
         fix_link = FIXATE_LINK.get(o["fixate"])
         anaglyph_at = int(o["anaglyph_frame"]) if int(o["anaglyph_frame"]) >= 0 else n // 2
         anaglyph_at = min(anaglyph_at, n - 1)
@@ -151,7 +162,8 @@ class Replayer:
         stats = {"tracking_error_deg": [], "touch_frames": 0, "active_taxels_max": 0, "hand_visible_frames": 0}
         touch_parts: dict[str, int] = {}
         head_poses = []
-        t_sim = t_skin = t_vis = 0.0
+        t_sim = t_skin = t_vis = t_contacts = t_hands = 0.0
+        contact_frames = 0
         for t in range(n):
             t_ns = int(round(ts[t] * 1e9))
             t0 = time.perf_counter()
@@ -211,6 +223,15 @@ class Replayer:
                 stats["touch_frames"] += n_active > 0
                 stats["active_taxels_max"] = max(stats["active_taxels_max"], n_active)
                 sink.write_json("/touch/taxels", t_ns, {"totals": totals, "active": active, "n_active": n_active})
+                t4 = time.perf_counter()
+                contacts = self.contacts.compute(skin, self.floor)
+                t_contacts += time.perf_counter() - t4
+                contact_frames += bool(contacts)
+                sink.write_json(CONTACTS_TOPIC, t_ns, {"contacts": contacts})
+            if hand_views is not None:
+                t5 = time.perf_counter()
+                sink.write_json(HAND_VIEW_TOPIC, t_ns, hand_views.compute())
+                t_hands += time.perf_counter() - t5
             if cams is not None and "vision" in want and (t % int(o["vision_every"]) == 0 or t == anaglyph_at):
                 t3 = time.perf_counter()
                 (left, seg_l), (right, _) = cams.render(0, True), cams.render(1, True)
@@ -237,7 +258,8 @@ class Replayer:
             # parts of the report's "replay" step
             "timings": {
                 "simulation": round(t_sim, 4),
-                **({"touch": round(t_skin, 4)} if skin is not None else {}),
+                **({"touch": round(t_skin, 4), "contacts": round(t_contacts, 4)} if skin is not None else {}),
+                **({"hand_view": round(t_hands, 4)} if hand_views is not None else {}),
                 **({"vision": round(t_vis, 4)} if cams is not None and "vision" in want else {}),
             },
         }
@@ -246,6 +268,7 @@ class Replayer:
                 "taxels": skin.n_taxels, "touch_frames": int(stats["touch_frames"]),
                 "active_taxels_max": int(stats["active_taxels_max"]), "touch_frames_per_part": touch_parts,
                 "skin_seconds": round(t_skin, 3), "self_touch_only": bool(o["self_touch_only"]),
+                "contact_frames": contact_frames, "contact_distance_m": float(o["contact_distance"]),
             })  # fmt: skip
         if cams is not None and "vision" in want:
             details.update(

@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 from egosim.errors import InputError
 from egosim.keypoints import INDEX
-from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 from scipy.spatial.transform import Rotation
 
 from . import data
+from .bodymap import icub_body_map
 from .kinematics import BODY_JOINTS, UNOBSERVED, IcubKinematics
 from .manifest import MANIFEST
 from .refine import Weights
@@ -36,6 +37,8 @@ class PyCubEmbodiment(Embodiment):
         for key in ("vision_width", "vision_height", "vision_every", "max_iterations", "solver_iterations"):
             if not (isinstance(o[key], int) and o[key] > 0):
                 raise InputError(f"pycub option {key} must be a positive integer, got {o[key]!r}")
+        if not 0 < float(o["contact_distance"]) <= 0.05:
+            raise InputError(f"pycub option contact_distance must be in (0, 0.05] m, got {o['contact_distance']!r}")
         if not 0 <= float(o["limit_margin_deg"]) < 10:
             raise InputError(f"pycub option limit_margin_deg must be in [0, 10), got {o['limit_margin_deg']!r}")
         self.files = data.locate()
@@ -87,6 +90,11 @@ class PyCubEmbodiment(Embodiment):
             details=details,
             state={"timestamps": np.asarray(motion.timestamps, float), "fps": float(motion.fps), "scale": scale},
         )
+
+    # -- annotation --------------------------------------------------------------------------------------
+    def body_map(self) -> BodyMap:
+        """iCub's links cut into TinyTouch's locations (`bodymap`); contacts on /touch/contacts use these names."""
+        return icub_body_map()
 
     # -- replay ------------------------------------------------------------------------------------------
     def replay(

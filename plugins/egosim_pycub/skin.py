@@ -104,6 +104,10 @@ class Skin:
         self.ignore_tested = np.array([[link in ign for link in self.tested] for ign in self.ignore], dtype=bool)
         self.ignore_all = np.array([[link in ign for link in self.all_links] for ign in self.ignore], dtype=bool)
         self.activations = np.zeros(self.n_taxels)
+        #: what each active taxel's ray hit (for /touch/contacts): body id (-1: nothing), link index, world point
+        self.hit_body = np.full(self.n_taxels, -1)
+        self.hit_link = np.full(self.n_taxels, -1)
+        self.hit_point = np.zeros((self.n_taxels, 3))
         self.rays_cast = 0
 
     def _boxes(self, links) -> np.ndarray:
@@ -125,6 +129,7 @@ class Skin:
         """
         pb, c = self.pb, self.client
         self.activations[:] = 0.0
+        self.hit_body[:] = -1
         states = pb.getLinkStates(self.robot, self.part_links.tolist(), physicsClientId=c)
         rots = Rotation.from_quat([s[5] for s in states]).as_matrix()  # URDF link frames
         origins = np.array([s[4] for s in states])
@@ -158,7 +163,7 @@ class Skin:
         for k in range(0, len(froms), 16000):  # PyBullet's per-call ray limit
             hits.extend(pb.rayTestBatch(froms[k : k + 16000], tos[k : k + 16000], numThreads=0, physicsClientId=c))
         self.rays_cast += len(froms)
-        for (i, taxel), (body, link, fraction, *_) in zip(rows, hits):
+        for (i, taxel), (body, link, fraction, point, _) in zip(rows, hits):
             if body < 0:
                 continue
             if body == self.robot:
@@ -167,6 +172,7 @@ class Skin:
             elif self.self_touch_only:
                 continue
             self.activations[taxel] = 1.0 - fraction
+            self.hit_body[taxel], self.hit_link[taxel], self.hit_point[taxel] = body, link, point
         return self.activations
 
     def part_slices(self) -> dict[str, slice]:

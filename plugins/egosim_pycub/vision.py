@@ -14,8 +14,10 @@ from __future__ import annotations
 import importlib.util
 
 import numpy as np
+from egosim.annotation.view import hand_in_view
 
 from .analytic import subproblem1, subproblem2
+from .bodymap import HAND_RADIUS_M, HAND_TIPS, LIMB_LINKS
 
 EYES = ("l_eye_pupil", "r_eye_pupil")
 PUPIL_OFFSET = 0.035  # metres in front of the pupil link origin
@@ -57,7 +59,7 @@ class EyeCameras:
         self.renderer = pb.ER_TINY_RENDERER if renderer is None else renderer
         self.links = [link_index[e] for e in EYES]
         self.joint_index = joint_index
-        self.width, self.height = width, height
+        self.width, self.height, self.fov_deg = width, height, float(fov_deg)
         self.projection = pb.computeProjectionMatrixFOV(fov_deg, width / height, 0.01, 5.0, physicsClientId=client)
         self.limits = limits
         # Gaze and up axes in the pupil's own frame, read at the current (zero) pose: forward = root -x, up = root z.
@@ -73,12 +75,22 @@ class EyeCameras:
         rot = _rotation(self.pb, state[5])
         return np.array(state[4]), rot @ self.gaze_local, rot @ self.up_local
 
+    def camera(self, eye: int) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation of one eye's camera as `render`'s view matrix places it: the columns are
+        image right, image up and backwards (OpenGL's lookAt; the camera looks along its −z)."""
+        origin, gaze, up = self._pose(eye)
+        forward = gaze / np.linalg.norm(gaze)
+        right = np.cross(forward, up)
+        right /= np.linalg.norm(right)
+        return origin + PUPIL_OFFSET * gaze, np.column_stack([right, np.cross(right, forward), -forward])
+
     def render(self, eye: int, segmentation: bool = False):
         """RGB (H, W, 3) uint8 of one eye; with `segmentation` also the (H, W) PyBullet object/link mask."""
         pb = self.pb
-        origin, gaze, up = self._pose(eye)
-        cam = origin + PUPIL_OFFSET * gaze
-        view = pb.computeViewMatrix(cam.tolist(), (cam + gaze).tolist(), up.tolist(), physicsClientId=self.client)
+        cam, rot = self.camera(eye)
+        view = pb.computeViewMatrix(
+            cam.tolist(), (cam - rot[:, 2]).tolist(), rot[:, 1].tolist(), physicsClientId=self.client
+        )
         flags = pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else pb.ER_NO_SEGMENTATION_MASK
         _, _, rgba, _, seg = pb.getCameraImage(
             self.width, self.height, view, self.projection, renderer=self.renderer, flags=flags,
@@ -128,3 +140,54 @@ def anaglyph(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     out = right.copy()
     out[..., 0] = left[..., 0]
     return out
+
+
+class HandViews:
+    """Where each eye sees each hand (``/vision/hands``, CONTRACT §8), every frame, without rendering.
+
+    The hand is a sphere of `bodymap.HAND_RADIUS_M` halfway from the wrist (hand link origin) to the mean of the
+    four fingertips, projected with the eye cameras' own pose and field of view (`EyeCameras.camera`). A hand in
+    view is occluded when the first thing a ray from the eye to its centre hits is neither that hand nor its
+    fingers (nothing hit: not occluded; only collision shapes block rays, as for the skin). Rays are cast only for
+    hands in view (a hand out of view is not occluded, as MIMo reports it): a ray that crosses the robot's convex
+    decompositions costs ~0.5 ms.
+    """
+
+    def __init__(self, pb, client: int, robot: int, link_index: dict[str, int], cams: EyeCameras) -> None:
+        self.pb, self.client, self.robot, self.cams = pb, client, robot, cams
+        self.hands = ("LH", "RH")
+        self.query = []  # per hand: link indices [hand, tips...]
+        self.own: list[set[int]] = []
+        for limb, s in zip(self.hands, ("l", "r")):
+            self.query.append([link_index[f"{s}_hand"]] + [link_index[f"{s}_hand_{t}"] for t in HAND_TIPS])
+            self.own.append({link_index[n] for n in LIMB_LINKS[limb] if n in link_index})
+
+    def centres(self) -> np.ndarray:
+        """(2, 3) world hand centres, LH then RH."""
+        links = [i for q in self.query for i in q]
+        states = self.pb.getLinkStates(self.robot, links, computeForwardKinematics=1, physicsClientId=self.client)
+        points = np.array([s[4] for s in states]).reshape(len(self.query), -1, 3)
+        return 0.5 * (points[:, 0] + points[:, 1:].mean(axis=1))
+
+    def compute(self) -> dict:
+        cams = self.cams
+        centres = self.centres()
+        out: dict[str, dict] = {}
+        rays = []  # (eye name, hand index, eye position) of the hands in view
+        for e, name in enumerate(("left", "right")):
+            pos, rot = cams.camera(e)
+            out[name] = {}
+            for h, hand in enumerate(self.hands):
+                view = hand_in_view(pos, rot, cams.fov_deg, cams.width, cams.height, centres[h], HAND_RADIUS_M)
+                view["occluded"] = False
+                out[name][hand] = view
+                if view["in_view"]:
+                    rays.append((name, h, pos))
+        if rays:
+            hits = self.pb.rayTestBatch(
+                [p for *_, p in rays], [centres[h] for _, h, _ in rays], physicsClientId=self.client
+            )
+            for (name, h, _), (body, link, *_) in zip(rays, hits):
+                own = body == self.robot and link in self.own[h]
+                out[name][self.hands[h]]["occluded"] = bool(body >= 0 and not own)
+        return {"eyes": out}

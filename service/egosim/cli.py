@@ -119,7 +119,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
         progress=_progress_printer(sys.stderr.isatty() and not args.json),
         import_seconds=import_seconds,
-        coding=_read_coding(args.coding, args.coding_fps, _seconds(session.timestamps)),
+        coding=_read_coding(args.coding, args.coding_fps, _seconds(session.timestamps)) if args.coding else None,
     )
     _print_json(top_level(report))
     return 0

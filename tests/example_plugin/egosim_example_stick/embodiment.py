@@ -8,7 +8,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from egosim.plugin import Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from egosim.plugin import (
+    BodyMap,
+    Bound,
+    Embodiment,
+    Motion,
+    Progress,
+    Retargeted,
+    StreamSink,
+    SurfaceLabel,
+    no_progress,
+)
 
 from egosim_example_stick.manifest import MANIFEST
 
@@ -53,6 +63,37 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
 
 class StickFigure(Embodiment):
     manifest = MANIFEST
+
+    def body_map(self) -> BodyMap:
+        """The bones labelled with TinyTouch's locations (API version 2; the stick has no touch of its own).
+
+        A body is a bone's /tf frame ``stick/<child>``: origin at the child keypoint, +z along the bone, so a bone
+        of length L spans z in [-L, 0]; ``stick/MidHip`` is the root (y = the body's left). A bone is cut at
+        fractions of this infant's calibrated lengths, counted from its child end; the first label that holds wins.
+        """
+        c, k = self.calibration, float(self.options["bone_scale"])
+        face = 0.8 * c.eye_distance  # nose-to-eye bone: the stick's lower face (it has no mouth)
+        left = Bound((0.0, 1.0, 0.0), lower=0.0)
+        labels = [SurfaceLabel("stick/MidHip", "5L", (left,)), SurfaceLabel("stick/MidHip", "5R")]
+        for S in "LR":
+            cuts = {  # bone: [(number, the length next to the bone's child end it covers; None: the rest)]
+                "Eye": [("17", face / 3), ("13", 2 * face / 3), ("11", None)],
+                "Ear": [("16", None)],
+                "Shoulder": [("6", None)],
+                "Elbow": [("9", 0.3 * c.upper_arm), ("10", None)],
+                "Wrist": [("7", 0.15 * c.forearm), ("8", 0.7 * c.forearm), ("9", None)],
+                "Hip": [("4", None)],
+                "Knee": [("3", 0.4 * c.thigh), ("4", None)],
+                "Ankle": [("2", 0.6 * c.shank), ("3", None)],
+                **{toe: [("1", None)] for toe in ("Heel", "BigToe", "SmallToe")},
+            }
+            for bone, pieces in cuts.items():
+                for number, near in pieces:
+                    bounds = () if near is None else (Bound((0.0, 0.0, 1.0), lower=-near * k),)
+                    labels.append(SurfaceLabel(f"stick/{S}{bone}", number + S, bounds))
+        limbs = {f"{S}H": (f"stick/{S}Wrist",) for S in "LR"}  # no hand bones: the forearm's end is the hand
+        limbs |= {f"{S}F": tuple(f"stick/{S}{toe}" for toe in ("Heel", "BigToe", "SmallToe")) for S in "LR"}
+        return BodyMap(tuple(labels), limbs)
 
     def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:
         names = list(motion.names)

@@ -14,4 +14,5 @@ MANIFEST = Manifest(
     # hold_until: a path; the replay waits half-way until that file exists (tests stop a job mid-run with it,
     # whatever the machine's speed)
     default_options={"bone_scale": 1.0, "pace": 0.0, "face_touch_m": 0.06, "hold_until": ""},
+    api_version=2,  # 2: has a body map (`StickFigure.body_map`); it writes no /touch/contacts (no touch)
 )
