@@ -109,14 +109,19 @@ def event_scores(detected: list[Episode], coded: list[Episode], limbs: Sequence[
     return per
 
 
-def cohen_kappa(a: Sequence[str], b: Sequence[str]) -> float | None:
+def cohen_kappa(a: Sequence, b: Sequence) -> float | None:
+    """Cohen's κ of two equally long label sequences (any hashable labels)."""
     if len(a) == 0:
         return None
-    labels = sorted(set(a) | set(b))
-    index = {k: i for i, k in enumerate(labels)}
-    table = np.zeros((len(labels), len(labels)))
-    np.add.at(table, ([index[x] for x in a], [index[y] for y in b]), 1)
-    n = table.sum()
+    labels = {k: i for i, k in enumerate(sorted(set(map(str, a)) | set(map(str, b))))}
+    return _kappa_codes(np.array([labels[str(x)] for x in a]), np.array([labels[str(y)] for y in b]), len(labels))
+
+
+def _kappa_codes(a: np.ndarray, b: np.ndarray, n_labels: int) -> float | None:
+    if a.size == 0:
+        return None
+    table = np.bincount(a * n_labels + b, minlength=n_labels * n_labels).reshape(n_labels, n_labels)
+    n = float(a.size)
     observed = np.trace(table) / n
     expected = float((table.sum(0) * table.sum(1)).sum() / n**2)
     if expected >= 1.0 - 1e-12:
@@ -124,31 +129,35 @@ def cohen_kappa(a: Sequence[str], b: Sequence[str]) -> float | None:
     return float((observed - expected) / (1.0 - expected))
 
 
-def frame_labels(episodes: Sequence[Episode], limb: str, n_frames: int, frame_s: float) -> list[str]:
-    """Per frame of a grid starting at 0: the region `limb` touches there (first location), or "none"."""
-    labels = [NONE] * n_frames
+#: Frame labels: 0 = nothing, then the regions, then hand regard.
+LABELS = (NONE, *REGIONS, "regard")
+
+
+def frame_labels(episodes: Sequence[Episode], limb: str, n_frames: int, frame_s: float) -> np.ndarray:
+    """Per frame of a grid starting at 0: the code (`LABELS`) of the region `limb` touches there (by first
+    location), of hand regard, or 0."""
+    labels = np.zeros(n_frames, dtype=np.int64)
     for e in episodes:
         if e.limb != limb:
             continue
-        label = e.region or "regard"
+        code = LABELS.index(e.region or "regard")
         a = max(0, int(math.floor(e.onset_s / frame_s + 0.5)))
         b = min(n_frames, int(math.floor(e.offset_s / frame_s + 0.5)))
-        for t in range(a, b):
-            labels[t] = label
+        labels[a:b] = code
     return labels
 
 
 def _kappas(detected, coded, limbs, n_frames, frame_s) -> dict[str, float | None]:
     out: dict[str, float | None] = {}
-    pooled_a: list[str] = []
-    pooled_b: list[str] = []
-    for limb in limbs:
+    n = len(LABELS)
+    pooled_a, pooled_b = [], []
+    for k, limb in enumerate(limbs):
         a = frame_labels(detected, limb, n_frames, frame_s)
         b = frame_labels(coded, limb, n_frames, frame_s)
-        out[limb] = cohen_kappa(a, b)
-        pooled_a += [f"{limb}:{x}" for x in a]
-        pooled_b += [f"{limb}:{x}" for x in b]
-    out["all"] = cohen_kappa(pooled_a, pooled_b)
+        out[limb] = _kappa_codes(a, b, n)
+        pooled_a.append(a + k * n)  # pooled: each limb's labels are their own categories
+        pooled_b.append(b + k * n)
+    out["all"] = _kappa_codes(np.concatenate(pooled_a), np.concatenate(pooled_b), n * len(limbs))
     return out
 
 
