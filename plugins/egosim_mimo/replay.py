@@ -19,7 +19,15 @@ import numpy as np  # noqa: E402
 from egosim.annotation.view import hand_in_view  # noqa: E402
 from egosim.keypoints import BODY_25  # noqa: E402
 from egosim.plausibility import still_frames  # noqa: E402
-from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
+from egosim.plugin import (  # noqa: E402
+    CONTACTS_TOPIC,
+    HAND_VIEW_TOPIC,
+    REPORTED_DISTANCE_M,
+    Progress,
+    Retargeted,
+    StreamSink,
+    no_progress,
+)
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
 from egosim_mimo.geometry import lowest_point  # noqa: E402
@@ -84,6 +92,8 @@ class Replayer:
             floor_height=floor, offscreen=(max(width, 64), max(height, 64)), fovy_deg=float(options["vision_fov_deg"])
         )
         self.m = self.body.compile()
+        # contacts are found out to the annotation's reach; forces still come only from overlaps (touch.py)
+        self.m.geom_margin[:] = REPORTED_DISTANCE_M
         self.d = mujoco.MjData(self.m)
         self.width, self.height = width, height
 
@@ -320,19 +330,21 @@ def contacts_message(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors) -
     bodies = m.geom_bodyid[geoms]  # (n, 2)
     keep = bodies[:, 0] != bodies[:, 1]
     normal = d.contact.frame[:n, :3]
-    depth = np.minimum(d.contact.dist[:n], 0.0)
+    dist = d.contact.dist[:n]
     out = []
     for i in np.flatnonzero(keep):
         pair, points, taxels = [], [], []
         for side, sign in ((0, -1.0), (1, 1.0)):
             body = int(bodies[i, side])
-            # geom1's surface lies along +normal from the midpoint, geom2's along -normal (as the touch sensors)
-            point = d.contact.pos[i] - sign * normal[i] * depth[i] / 2
+            # the normal points from geom1 to geom2 and the position is midway: each surface is half the
+            # (signed) distance away from it
+            point = d.contact.pos[i] + sign * normal[i] * dist[i] / 2
             pair.append(m.body(body).name if body else "floor")
             points.append(np.round(d.xmat[body].reshape(3, 3).T @ (point - d.xpos[body]), 6).tolist())
-            taxels.append(touch.taxels_near(body, points[-1]) if body else None)
-        force = SKIN_STIFFNESS_N_PER_M * -float(depth[i])
-        out.append({"bodies": pair, "points": points, "force": round(force, 6), "taxels": taxels})
+            taxels.append(touch.taxels_near(body, points[-1]) if body and dist[i] < 0 else (0 if body else None))
+        force = SKIN_STIFFNESS_N_PER_M * max(-float(dist[i]), 0.0)
+        out.append({"bodies": pair, "points": points, "force": round(force, 6), "taxels": taxels,
+                    "distance": round(float(dist[i]), 6)})  # fmt: skip
     return {"contacts": out}
 
 

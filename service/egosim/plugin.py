@@ -21,7 +21,11 @@ and writes, per frame, its contacts on ``/touch/contacts`` (`CONTACTS_TOPIC`)::
     {"contacts": [{"bodies": ["left_hand", "lower_body"],          # the two bodies, names as in the body map
                    "points": [[x, y, z], [x, y, z]],              # the contact point in each body's own frame, m
                    "force": 0.8,                                  # normal force, N (null when it has none)
-                   "taxels": [3, 5]}]}                            # active sensors per body (null when none)
+                   "taxels": [3, 5],                              # active sensors per body (null when none)
+                   "distance": -0.0004}]}                         # signed surface distance, m (< 0: overlap)
+
+Report contacts up to `REPORTED_DISTANCE_M` apart when you can (with their "distance"): annotation then holds a
+touch through a few millimetres of tracking noise. Without "distance" a contact counts as touching.
 
 and, when it has eyes, where its hands are seen on ``/vision/hands`` (`HAND_VIEW_TOPIC`)::
 
@@ -59,6 +63,9 @@ API_VERSION = 2
 #: Versions this egosim loads: 2 added the optional body map and contact/hand-view streams, compatibly.
 SUPPORTED_API_VERSIONS = (1, 2)
 CONTACTS_TOPIC = "/touch/contacts"
+#: Embodiments report near contacts out to this distance (m), with their "distance", so that annotation can
+#: hold a touch through tracking noise (`egosim.annotation.events`).
+REPORTED_DISTANCE_M = 0.01
 HAND_VIEW_TOPIC = "/vision/hands"
 ENTRY_POINT_GROUP = "egosim.embodiments"
 MODALITIES: tuple[str, ...] = ("proprioception", "touch", "vision", "vestibular")

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from egosim.annotation.compare import cohen_kappa, compare, jensen_shannon, match_events, total_variation
 from egosim.annotation.contacts import label_contacts
 from egosim.annotation.detect import annotate_streams
@@ -77,7 +76,7 @@ def _contact(a, pa, b, pb, force=1.0, taxels=(2, 3)):
 def test_contacts_label_the_touched_location_for_the_touching_limb():
     bm = _toy_map()
     state = label_contacts({"contacts": [_contact("l_hand", (0, 0, 0), "trunk", (0.05, -0.01, 0))]}, bm)
-    assert state == {"LH": {"5R": {"force": 1.0, "taxels": 3}}}
+    assert state == {"LH": {"5R": {"force": 1.0, "taxels": 3, "distance": 0.0}}}
     # hand on hand counts for both hands; floor and the hand's own forearm do not count
     mutual = label_contacts({"contacts": [_contact("l_hand", (0, 0, 0), "r_hand", (0, 0, 0), 0.5)]}, bm)
     assert set(mutual) == {"LH", "RH"} and "7R" in mutual["LH"] and "7L" in mutual["RH"]
@@ -122,6 +121,23 @@ def test_touch_episodes_times_paths_and_hysteresis():
     assert [(round(e.onset_s * FPS), round(e.offset_s * FPS)) for e in hyst] == [(5, 20)]
     with pytest.raises(ValueError):
         EventOptions(offset_force_n=2.0, onset_force_n=1.0)
+
+
+def test_distance_hysteresis_holds_a_hovering_hand():
+    """A hand tracked with noise hovers in and out of the skin: within 3 mm starts a touch, within 8 mm keeps it,
+    and the touch lasts from the first to the last frame within 3 mm."""
+    distances = [0.02] * 5 + [0.002] * 5 + [0.006, -0.001, 0.007, 0.005] * 3 + [0.009] * 3 + [0.004] * 5
+    states = [{"LH": {"5L": {"force": 0.0 if d > 0 else 1.0, "taxels": None, "distance": d}}} if d < 0.01 else {}
+              for d in distances]  # fmt: skip
+    times = np.arange(len(distances)) / FPS
+    (held,) = touch_episodes(states, times, EventOptions(merge_gap_s=0.0))
+    # held through the 5–7 mm frames, ends at the last overlap (frame 19); the 4 mm tail after 9 mm is apart
+    assert (round(held.onset_s * FPS), round(held.offset_s * FPS)) == (5, 20)
+    strict = touch_episodes(states, times, EventOptions(merge_gap_s=0.0, min_duration_s=0.0, onset_distance_m=0.0,
+                                                        offset_distance_m=0.0))  # fmt: skip
+    assert len(strict) == 3  # only the overlapping frames, one by one
+    with pytest.raises(ValueError):
+        EventOptions(onset_distance_m=0.005, offset_distance_m=0.004)
 
 
 def test_distances_and_kappa_on_known_values():

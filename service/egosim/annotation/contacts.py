@@ -20,7 +20,7 @@ from egosim.bodymap import BodyMap, split_location
 OWN_CHAIN = {"LH": {"7L", "8L", "9L", "10L"}, "RH": {"7R", "8R", "9R", "10R"},
              "LF": {"1L", "2L", "3L", "4L"}, "RF": {"1R", "2R", "3R", "4R"}}  # fmt: skip
 
-#: Per frame: limb → location → {"force": N or None, "taxels": count or None}.
+#: Per frame: limb → location → {"force": N or None, "taxels": count or None, "distance": m (≤ 0: overlap)}.
 FrameState = dict[str, dict[str, dict[str, Any]]]
 
 
@@ -46,6 +46,8 @@ def label_contacts(message: Mapping[str, Any], body_map: BodyMap) -> FrameState:
             continue
         force = contact.get("force")
         taxels = contact.get("taxels") or (None, None)
+        # a contact without a distance is a touch (the embodiment reports only real contacts then)
+        distance = float(contact["distance"]) if contact.get("distance") is not None else 0.0
         for toucher, touched in ((0, 1), (1, 0)):
             limb = body_map.limb_of(bodies[toucher])
             if limb is None or body_map.limb_of(bodies[touched]) == limb:
@@ -53,7 +55,8 @@ def label_contacts(message: Mapping[str, Any], body_map: BodyMap) -> FrameState:
             location = body_map.locate(bodies[touched], points[touched])
             if location is None or location in OWN_CHAIN[limb]:
                 continue
-            cell = state.setdefault(limb, {}).setdefault(location, {"force": None, "taxels": None})
+            cell = state.setdefault(limb, {}).setdefault(location, {"force": None, "taxels": None, "distance": distance})
+            cell["distance"] = min(cell["distance"], distance)
             if force is not None:
                 cell["force"] = (cell["force"] or 0.0) + float(force)
             count = taxels[touched] if len(taxels) == 2 else None
@@ -70,7 +73,8 @@ def contact_states(
     for index, (_, message) in zip(frame_index(timestamps, messages), messages, strict=True):
         for limb, cells in label_contacts(message, body_map).items():
             for location, cell in cells.items():
-                merged = states[index].setdefault(limb, {}).setdefault(location, {"force": None, "taxels": None})
+                merged = states[index].setdefault(limb, {}).setdefault(location, dict(cell, force=None, taxels=None))
+                merged["distance"] = min(merged["distance"], cell["distance"])
                 for key in ("force", "taxels"):
                     if cell[key] is not None:
                         merged[key] = (merged[key] or 0) + cell[key]
@@ -82,7 +86,8 @@ def state_message(state: FrameState) -> dict[str, Any]:
     return {
         "limbs": {
             limb: [
-                {"location": loc, "force": _round(cell["force"]), "taxels": cell["taxels"]}
+                {"location": loc, "force": _round(cell["force"]), "taxels": cell["taxels"],
+                 "distance": _round(cell.get("distance", 0.0))}
                 for loc, cell in sorted(cells.items(), key=lambda kv: _sort_key(kv[0]))
             ]
             for limb, cells in state.items()
@@ -93,7 +98,10 @@ def state_message(state: FrameState) -> dict[str, Any]:
 def state_from_message(message: Mapping[str, Any]) -> FrameState:
     """Inverse of `state_message` (`egosim annotate` re-reads a job's streams)."""
     return {
-        limb: {c["location"]: {"force": c.get("force"), "taxels": c.get("taxels")} for c in cells}
+        limb: {
+            c["location"]: {"force": c.get("force"), "taxels": c.get("taxels"), "distance": c.get("distance") or 0.0}
+            for c in cells
+        }
         for limb, cells in (message.get("limbs") or {}).items()
     }
 
