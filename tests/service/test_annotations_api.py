@@ -475,3 +475,28 @@ def test_coding_reaches_a_celery_worker(deployed, new_session_file, upload_file,
         else:
             assert events == {"data": [], "count": 0}
             assert client.get(f"/api/v1/jobs/{job['id']}/comparison").status_code == 404
+
+
+def test_scripted_session_through_the_api_scores_against_its_truth(server, upload_file, wait_job):
+    """#12's "done when" through the service: the scripted self-touch session and its truth coding uploaded, a
+    MIMo job compares with it, the detected events are rows (PostgreSQL in CI) and the comparison is served."""
+    import egosim
+
+    samples = Path(egosim.__file__).parent / "samples"
+    with server.client() as client:
+        r = upload_file(client, samples / "scripted_touch.npz")
+        assert r.status_code in (200, 201), r.text
+        sid = r.json()["id"]
+        truth = post_coding(client, sid, ("scripted_touch_truth.csv", (samples / "scripted_touch_truth.csv").read_bytes()))
+        assert truth.status_code in (200, 201), truth.text
+        assert truth.json()["episodes"]["LH"] >= 10
+        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "mimo", "modalities": ["touch"]})
+        assert r.status_code == 202, r.text
+        job = wait_job(client, r.json()["id"], timeout=240)
+        assert job["status"] == "succeeded", job
+        comparison = client.get(f"/api/v1/jobs/{job['id']}/comparison").json()["comparison"]
+        assert comparison["event_f1"]["all"] >= 0.7 and max(comparison["total_variation"].values()) <= 0.15
+        torso = client.get(f"/api/v1/jobs/{job['id']}/annotations", params={"region": "torso", "limit": 500}).json()
+        assert torso["count"] >= 5 and {e["region"] for e in torso["data"]} == {"torso"}
+        window = client.get(f"/api/v1/jobs/{job['id']}/annotations", params={"start": 19.0, "end": 21.0}).json()
+        assert {e["limb"] for e in window["data"] if e["kind"] == "self_touch"} >= {"LH", "RH"}  # the hand clasp
