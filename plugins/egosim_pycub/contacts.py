@@ -88,6 +88,7 @@ class ContactFinder:
         overlap[limbs] = ((lo[limbs, None] <= hi[None, :]) & (lo[None, :] <= hi[limbs, None])).all(axis=2)
         overlap = (overlap | overlap.T) & self.allowed
         found: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # (a, b) -> world points on a, on b
+        gaps: dict[tuple[int, int], float] = {}  # (a, b) -> signed distance (m) where closest points gave one
         touching: set[tuple[str | None, int]] = set()  # (limb, body it touches)
         rows, cols = np.nonzero(np.triu(overlap, 1))
         for a, b in sorted(zip(rows.tolist(), cols.tolist()), key=lambda ab: self.rank[ab]):
@@ -100,6 +101,7 @@ class ContactFinder:
             if points:
                 deepest = min(points, key=lambda p: p[8])
                 found[(i, j)] = (np.array(deepest[5]), np.array(deepest[6]))
+                gaps[(i, j)] = float(deepest[8])
                 touching |= keys
         taxels: dict[tuple[int, Any], int] = {}  # (taxel's link, (body, link) it hit) -> count
         skin_links: set[int] = set()
@@ -130,7 +132,8 @@ class ContactFinder:
         out = []
         for (i, j), (pi, pj) in sorted(found.items()):
             out.append({"bodies": [self.names[i], self.names[j]], "points": [local(i, pi), local(j, pj)],
-                        "force": None, "taxels": [count(i, ("robot", j)), count(j, ("robot", i))]})  # fmt: skip
+                        "force": None, "taxels": [count(i, ("robot", j)), count(j, ("robot", i))],
+                        "distance": round(gaps[(i, j)], 6) if (i, j) in gaps else None})  # fmt: skip
         for link, (p_link, p_floor, force) in sorted(floor_points.items()):
             out.append({"bodies": [self.names[link], FLOOR], "points": [local(link, p_link), p_floor.round(5).tolist()],
                         "force": None if force is None else round(force, 4),
