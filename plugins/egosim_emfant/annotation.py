@@ -10,6 +10,7 @@ the infant.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -18,6 +19,7 @@ import mujoco
 import numpy as np
 from egosim.annotation.view import hand_in_view
 from egosim.bodymap import BodyMap, Bound, SurfaceLabel
+from egosim.plugin import REPORTED_DISTANCE_M
 
 from egosim_emfant.geometry import Layout
 
@@ -119,17 +121,39 @@ class ContactMessages:
 
     def __init__(self, m: mujoco.MjModel) -> None:
         self.m = m
+        # the near pass: a copy of the model that finds contacts out to the annotation's reach (forces stay the
+        # tracker's; what it adds are the gaps a hand hovering on the skin leaves, egosim.annotation.events)
+        self._near_m = copy.deepcopy(m)
+        self._near_m.geom_margin[:] = REPORTED_DISTANCE_M
+        self._near_d = mujoco.MjData(self._near_m)
         env = np.array([b == 0 or int(m.body_mocapid[b]) >= 0 for b in range(m.nbody)])
         self.names = np.array([ENVIRONMENT if env[b] else m.body(b).name for b in range(m.nbody)], dtype=object)
         self._moving_env = np.flatnonzero(env[1:]) + 1  # the mattress (mocap): reported in world coordinates too
         self._side = np.array([-1.0, 1.0])[None, :, None]
 
-    def message(self, d: mujoco.MjData, table: np.ndarray, taxels: np.ndarray | None = None) -> dict[str, Any]:
+    def near(self, d: mujoco.MjData) -> np.ndarray:
+        """Contact rows (as `collision_table`) of the surfaces that are apart but within the reach at `d`'s pose."""
+        nd = self._near_d
+        nd.qpos[:], nd.mocap_pos[:], nd.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
+        mujoco.mj_kinematics(self._near_m, nd)
+        table = collision_table(self._near_m, nd)
+        return table[table[:, 8] > 0]
+
+    def message(
+        self, d: mujoco.MjData, table: np.ndarray, taxels: np.ndarray | None = None, near: np.ndarray | None = None
+    ) -> dict[str, Any]:
         """`d` holds the kinematics of the table's instant; `taxels` (ncon, 2) active receptors per contact and
-        body, −1 for a body without skin (`Skin.touch(counts=…)`), None without a skin."""
+        body, −1 for a body without skin (`Skin.touch(counts=…)`), None without a skin; `near`: rows of surfaces
+        within reach but apart (`near`), reported with force 0."""
+        if near is not None and len(near):
+            near = near.copy()
+            near[:, 9] = 0.0
+            extra = self.message(d, near)["contacts"]
+        else:
+            extra = []
         n = len(table)
         if n == 0:
-            return {"contacts": []}
+            return {"contacts": extra}
         bodies = self.m.geom_bodyid[table[:, :2].astype(np.int64)]  # (n, 2)
         # each body's own surface point: MuJoCo's contact point sits midway between the two surfaces
         world = table[:, None, 2:5] + self._side * (table[:, 5:8] * (table[:, 8:9] / 2))[:, None, :]  # (n, 2, 3)
@@ -144,9 +168,10 @@ class ContactMessages:
             counts: list[Any] = [None] * n
         else:
             counts = [[None if c < 0 else c for c in pair] for pair in taxels.tolist()]
-        return {"contacts": [{"bodies": b, "points": p, "force": f, "taxels": c}
-                             for b, p, f, c in zip(self.names[bodies].tolist(), np.round(local, 6).tolist(), forces,
-                                                   counts)]}  # fmt: skip
+        distances = np.round(table[:, 8], 6).tolist()
+        return {"contacts": [{"bodies": b, "points": p, "force": f, "taxels": c, "distance": g}
+                             for b, p, f, c, g in zip(self.names[bodies].tolist(), np.round(local, 6).tolist(), forces,
+                                                      counts, distances)] + extra}  # fmt: skip
 
 
 def collision_table(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:

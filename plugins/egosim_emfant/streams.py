@@ -101,7 +101,7 @@ def write_streams(
             lap("touch")
         if contacts is not None:
             table = rec.contacts[i] if rec.contacts else collision_table(m, d)
-            sink.write_json(CONTACTS_TOPIC, ts, contacts.message(d, table, taxels))
+            sink.write_json(CONTACTS_TOPIC, ts, contacts.message(d, table, taxels, contacts.near(d)))
             lap("contacts")
         if hand_views is not None:
             sink.write_json(HAND_VIEW_TOPIC, ts, hand_views.message(d))

@@ -81,9 +81,8 @@ def embedded(tmp_path_factory) -> Iterator[Server]:
 
 
 # -- real PostgreSQL and Redis --------------------------------------------------------------------------
-@pytest.fixture(scope="session")
-def postgres_schema_url() -> Iterator[str]:
-    """A fresh schema in the test database for this run (dropped afterwards), as an SQLAlchemy URL."""
+def fresh_postgres_schema(prefix: str) -> Iterator[str]:
+    """A fresh schema in the test database (dropped afterwards), as an SQLAlchemy URL; skips without PostgreSQL."""
     import sqlalchemy as sa
 
     try:
@@ -92,7 +91,7 @@ def postgres_schema_url() -> Iterator[str]:
             conn.execute(sa.text("SELECT 1"))
     except Exception as exc:  # noqa: BLE001
         unavailable(f"PostgreSQL not reachable at {POSTGRES_URL} ({type(exc).__name__}); set EGOSIM_TEST_POSTGRES_URL")
-    schema = f"egosim_test_{uuid.uuid4().hex[:12]}"
+    schema = f"{prefix}_{uuid.uuid4().hex[:12]}"
     with engine.begin() as conn:
         conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
     sep = "&" if "?" in POSTGRES_URL else "?"
@@ -102,6 +101,18 @@ def postgres_schema_url() -> Iterator[str]:
         with engine.begin() as conn:
             conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
         engine.dispose()
+
+
+@pytest.fixture(scope="session")
+def new_postgres_schema():
+    """`yield from new_postgres_schema(prefix)` in a fixture: a schema of its own (`fresh_postgres_schema`)."""
+    return fresh_postgres_schema
+
+
+@pytest.fixture(scope="session")
+def postgres_schema_url() -> Iterator[str]:
+    """A fresh schema in the test database for this run (dropped afterwards), as an SQLAlchemy URL."""
+    yield from fresh_postgres_schema("egosim_test")
 
 
 @pytest.fixture(scope="session")

@@ -5,14 +5,10 @@ here), and on PostgreSQL + Redis with a real `egosim worker`."""
 from __future__ import annotations
 
 import itertools
-import os
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 
 #: a plain-CSV coding of a 2 s session (60 frames at 30 fps): 2 LH, 2 RH, 1 LF touches and a hand regard
 CODING = b"""limb,location,onset,offset,behaviour
@@ -49,27 +45,9 @@ def _settings(data_dir: Path, database_url: str | None):
 
 
 @pytest.fixture(scope="module")
-def own_postgres_url() -> Iterator[str]:
+def own_postgres_url(new_postgres_schema) -> Iterator[str]:
     """A schema of this module's own: its in-process pool must not take jobs of the Celery tests' server."""
-    import sqlalchemy as sa
-    from egosim.testing.services import unavailable
-
-    try:
-        engine = sa.create_engine(POSTGRES_URL, connect_args={"connect_timeout": 3})
-        with engine.connect() as conn:
-            conn.execute(sa.text("SELECT 1"))
-    except Exception as exc:  # noqa: BLE001
-        unavailable(f"PostgreSQL not reachable at {POSTGRES_URL} ({type(exc).__name__}); set EGOSIM_TEST_POSTGRES_URL")
-    schema = f"egosim_ann_{uuid.uuid4().hex[:12]}"
-    with engine.begin() as conn:
-        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
-    sep = "&" if "?" in POSTGRES_URL else "?"
-    try:
-        yield f"{POSTGRES_URL}{sep}options=-csearch_path%3D{schema}"
-    finally:
-        with engine.begin() as conn:
-            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
-        engine.dispose()
+    yield from new_postgres_schema("egosim_ann")
 
 
 @pytest.fixture(scope="module", params=["sqlite", "postgres"])
