@@ -165,7 +165,7 @@ class ContactMessages:
         force = np.round(table[:, 9], 5)
         forces = force.tolist() if not np.isnan(force).any() else [None if f != f else f for f in force.tolist()]
         if taxels is None:
-            counts: list[Any] = [None] * n
+            counts: list[Any] = [[None, None]] * n
         else:
             counts = [[None if c < 0 else c for c in pair] for pair in taxels.tolist()]
         distances = np.round(table[:, 8], 6).tolist()

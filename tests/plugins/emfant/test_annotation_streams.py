@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from egosim.bodymap import FRONT_LOCATIONS
 from egosim.calibration import BodyCalibration
-from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Motion
+from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, REPORTED_DISTANCE_M, Motion
 from egosim.session import Session, Subject
 from egosim.streams import McapSink
 from egosim_emfant.demo_motion import lowest_point
@@ -157,6 +157,9 @@ def test_contacts_name_the_touching_limb_and_location(bodymap, replayed):
         for c in msg["contacts"]:
             assert len(c["bodies"]) == len(c["points"]) == len(c["taxels"]) == 2 and c["bodies"][0] != c["bodies"][1]
             assert c["force"] is not None and c["force"] >= 0
+            if c["distance"] > 0:  # the near pass: surfaces apart but within reach, no force, no receptors
+                assert c["force"] == 0.0 and c["distance"] <= 2 * REPORTED_DISTANCE_M  # MuJoCo may give a little more
+                continue
             for name, taxels in zip(c["bodies"], c["taxels"]):
                 assert (taxels is None) == (name == "floor")
             limbs = [bodymap.limb_of(b) for b in c["bodies"]]
@@ -167,7 +170,7 @@ def test_contacts_name_the_touching_limb_and_location(bodymap, replayed):
         assert not {loc for loc in touched if loc and loc.endswith("R")}, touched  # nothing on the right side
     assert belly >= 0.8 * len(late)
     # the feet stand on the floor, with receptors lit on the foot side
-    feet = [c for msg in late for c in msg["contacts"] if "floor" in c["bodies"]]
+    feet = [c for msg in late for c in msg["contacts"] if "floor" in c["bodies"] and c["distance"] <= 0]
     assert feet and {b for c in feet for b in c["bodies"]} <= {"floor", "l_foot", "r_foot"}
     assert any(t for c in feet for t in c["taxels"] if t is not None)
 
@@ -220,5 +223,7 @@ def test_without_logged_contacts_a_collision_pass_gives_them_without_force(body,
     assert "skin_sensors" not in details
     messages = _read(path, CONTACTS_TOPIC)
     contacts = [c for msg in messages[ARRIVED + 5 :] for c in msg["contacts"]]
-    assert contacts and all(c["force"] is None and c["taxels"] is None for c in contacts)
+    touching = [c for c in contacts if c["distance"] <= 0]  # the near pass adds surfaces apart, at force 0
+    assert touching and all(c["force"] is None and c["taxels"] == [None, None] for c in touching)
+    assert all(c["force"] == 0.0 for c in contacts if c["distance"] > 0)
     assert Counter(b for c in contacts for b in c["bodies"])["l_hand"] > 0
