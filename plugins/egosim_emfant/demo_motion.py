@@ -85,3 +85,37 @@ def demo_session(
     session = Session(positions=pos, confidence=np.ones(pos.shape[:2]), fps=fps, source_format="emfant-demo",
                       subject=Subject(age_months=cal.age_months))  # fmt: skip
     return session, q
+
+
+def posed_session(
+    calibration: BodyCalibration,
+    start_deg: dict[str, float],
+    end_deg: dict[str, float],
+    *,
+    n_frames: int,
+    ramp_frames: int = 15,
+    fps: float = 30.0,
+) -> Session:
+    """Keypoints of the body standing on a floor at z = 0 (soles 1 mm into it) while its hinges move from
+    `start_deg` to `end_deg` (degrees by joint name, others 0) along a half cosine over `ramp_frames`, then hold:
+    hand-made poses for checks such as a hand resting on the trunk."""
+    im = build_model(calibration, muscles=False)
+    m = im.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    mujoco.mj_kinematics(m, d)
+    stand = -lowest_point(m, d) - 0.001
+    pos = np.zeros((n_frames, len(BODY_25), 3))
+    for i in range(n_frames):
+        u = 0.5 - 0.5 * np.cos(np.pi * min(1.0, i / ramp_frames))
+        h = np.zeros(len(im.joint_names))
+        for name in set(start_deg) | set(end_deg):
+            a, b = start_deg.get(name, 0.0), end_deg.get(name, 0.0)
+            h[im.joint_names.index(name)] = np.radians(a + u * (b - a))
+        q = m.qpos0.copy()
+        q[2] = stand
+        q[im.qpos_adr] = im.coupled_hinges(h)
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[i] = d.site_xpos[im.keypoint_site]
+    return Session(pos, np.ones((n_frames, len(BODY_25))), fps=fps, subject=Subject(age_months=calibration.age_months))

@@ -119,39 +119,36 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
         progress=_progress_printer(sys.stderr.isatty() and not args.json),
         import_seconds=import_seconds,
-        coding=_read_coding(args.coding, args.coding_fps, _seconds(session.timestamps)) if args.coding else None,
+        coding=_read_coding(args.coding, args.coding_fps, session.timestamps) if args.coding else None,
     )
     _print_json(top_level(report))
     return 0
 
 
-def _seconds(timestamps) -> float:
-    """A recording's length: first to last frame plus one frame."""
-    times = [float(t) for t in timestamps]
-    return times[-1] - times[0] + (times[1] - times[0]) if len(times) > 1 else 0.0
-
-
-def _read_coding(paths: Sequence[str] | None, fps: float | None, session_seconds: float | None = None):
-    """An expert coding from files (egosim.coding), checked against the session's length; None without files."""
+def _read_coding(paths: Sequence[str] | None, fps: float | None, timestamps=None):
+    """An expert coding from files (egosim.coding), checked against the length of the session with these
+    `timestamps` when given; None without files."""
     if not paths:
         return None
     from egosim.coding import check_duration, read_coding
 
     coding = read_coding(paths, fps=fps)
-    if session_seconds is not None:
-        check_duration(coding, session_seconds)
+    if timestamps is not None:
+        from egosim.annotation.events import recording_seconds
+
+        check_duration(coding, recording_seconds(timestamps))
     return coding
 
 
 def cmd_annotate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from egosim.annotation.offline import annotate_result, read_states, summary_line
+    from egosim.annotation.offline import annotate_result, summary_line
 
     if args.min_duration_ms < 0:
         raise InputError(f"--min-duration-ms {args.min_duration_ms:g} must be ≥ 0 (280 is the seed paper's rule)")
     result_dir = Path(args.result_dir)
-    coding = _read_coding(args.coding, args.fps, _seconds(read_states(result_dir)[0]) if args.coding else None)
+    coding = _read_coding(args.coding, args.fps)  # annotate_result checks it against the job's length
     result = annotate_result(result_dir, coding, Path(args.out), min_duration_s=args.min_duration_ms / 1000.0)
     _print_json(summary_line(result))
     return 0

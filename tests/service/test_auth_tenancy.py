@@ -70,8 +70,8 @@ def test_other_labs_ids_are_404(embedded, lab_a_objects, method, path):
     with embedded.client("a") as client:  # and the owner still sees it (the 404 was about tenancy)
         if method == "GET":
             mine = client.request(method, _fill(path, lab_a_objects))
-            if path.endswith("/comparison") and mine.status_code == 404:  # an embodiment without a body map
-                assert not mine.json()["detail"].startswith("no job"), mine.text  # detects nothing to compare
+            if path.endswith("/comparison"):  # the stick has no touch: the owner is told why there is nothing
+                assert mine.status_code == 404 and "has no behaviour annotation" in mine.json()["detail"], mine.text
             else:
                 assert mine.status_code == 200, (path, mine.text)
 

@@ -242,8 +242,3 @@ def compare(
         },
         "frame_s": frame_s,
     }  # fmt: skip
-
-
-def coding_of(episodes: Sequence[Episode], *, fps: float | None, duration_s: float | None, source: str = "detected") -> Coding:
-    return Coding(list(episodes), fps=fps, duration_s=duration_s, source=source, format="egosim")
-

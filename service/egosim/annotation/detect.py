@@ -11,7 +11,7 @@ import numpy as np
 
 from egosim.annotation.contacts import FrameState, contact_states, frame_index, state_message
 from egosim.annotation.episodes import Coding, Episode
-from egosim.annotation.events import EventOptions, touch_episodes
+from egosim.annotation.events import EventOptions, frame_seconds, recording_seconds, touch_episodes
 from egosim.annotation.regard import RegardOptions, babybench_regard, regard_episodes, regard_frames
 from egosim.annotation.summary import regard_summary, touch_summary
 from egosim.bodymap import HANDS, LOCATIONS, BodyMap
@@ -72,16 +72,6 @@ class Annotations:
             sink.write_json(topic, int(round(e.onset_s * 1e9)), e.to_dict(), "egosim.Episode")
 
 
-def _duration(timestamps: np.ndarray) -> float:
-    if len(timestamps) < 2:
-        return 0.0
-    return float(timestamps[-1] - timestamps[0] + np.median(np.diff(timestamps)))
-
-
-def _fps(timestamps: np.ndarray) -> float | None:
-    return float(1.0 / np.median(np.diff(timestamps))) if len(timestamps) > 1 else None
-
-
 def babybench_touch(episodes: Sequence[Episode]) -> float | None:
     """BabyBench 2025's self-touch score on the canonical map: distinct locations each hand touched / (2 × all)."""
     touched = {hand: {loc for e in episodes if e.limb == hand and e.kind == "self_touch" for loc in e.locations} for hand in HANDS}
@@ -103,7 +93,8 @@ def from_states(
     if regarded is not None:
         episodes += regard_episodes(regarded, times, options.regard)
     episodes.sort(key=lambda e: (e.onset_s, e.kind, e.limb))
-    coding = Coding(episodes, fps=_fps(times), duration_s=_duration(times), source="detected", format="egosim")
+    fps = 1.0 / frame_seconds(times) if len(times) > 1 else None
+    coding = Coding(episodes, fps=fps, duration_s=recording_seconds(times), source="detected", format="egosim")
     babybench = {"self_touch": babybench_touch(episodes) if states is not None else None, "hand_regard": regard_score}
     return Annotations(times, states, regarded, coding, options, babybench)
 

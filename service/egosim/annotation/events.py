@@ -57,6 +57,24 @@ class EventOptions:
         return asdict(self)
 
 
+def frame_seconds(timestamps: np.ndarray) -> float:
+    """A session's frame interval (the median step; 1 s for a single frame)."""
+    return float(np.median(np.diff(timestamps))) if len(timestamps) > 1 else 1.0
+
+
+def recording_seconds(timestamps: Sequence[float] | np.ndarray) -> float:
+    """A recording's length: first to last frame plus one frame (0 for fewer than two frames)."""
+    times = np.asarray(timestamps, dtype=float)
+    return float(times[-1] - times[0] + frame_seconds(times)) if len(times) > 1 else 0.0
+
+
+def bout_span(timestamps: np.ndarray, start: int, stop: int) -> tuple[float, float]:
+    """(onset, offset) seconds of frames [start, stop): the offset is the next frame's time, or one frame past
+    the last (TinyTouch's OFF frame)."""
+    offset = timestamps[stop] if stop < len(timestamps) else timestamps[-1] + frame_seconds(timestamps)
+    return float(timestamps[start]), float(offset)
+
+
 def bouts(active: np.ndarray, frame_s: float, merge_gap_s: float, min_duration_s: float) -> list[tuple[int, int]]:
     """(start, stop) frame ranges (stop exclusive) of True runs, gaps < `merge_gap_s` bridged, runs shorter than
     `min_duration_s` dropped."""
@@ -142,8 +160,7 @@ def touch_episodes(
     times = np.asarray(timestamps, dtype=float)
     if len(times) == 0:
         return []
-    frame_s = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
-    end = times[-1] + frame_s
+    frame_s = frame_seconds(times)
     episodes = []
     for limb in LIMBS:
         for start, stop in _trimmed(*_touching(states, limb, options), frame_s, options):
@@ -160,6 +177,5 @@ def touch_episodes(
                 data["peak_force_n"] = round(max(known_forces), 6)
             if known_taxels:
                 data["max_taxels"] = int(max(known_taxels))
-            episodes.append(Episode(limb, float(times[start]), float(times[stop]) if stop < len(times) else float(end),
-                                    path, TOUCH, data))  # fmt: skip
+            episodes.append(Episode(limb, *bout_span(times, start, stop), path, TOUCH, data))
     return sorted(episodes, key=lambda e: (e.onset_s, e.limb))

@@ -20,6 +20,7 @@ from egosim.annotation.detect import (
     from_states,
 )
 from egosim.annotation.episodes import Coding
+from egosim.annotation.events import recording_seconds
 from egosim.annotation.figures import distribution_figure
 from egosim.bodymap import HANDS
 from egosim.errors import InputError
@@ -57,8 +58,13 @@ def annotate_result(
     *,
     min_duration_s: float = 0.28,
 ) -> dict[str, Any]:
-    """Write ``out_dir/annotations.json`` (+ figures) and return it."""
+    """Write ``out_dir/annotations.json`` (+ figures) and return it. A `coding` that runs past the job's
+    recording is refused (`egosim.coding.check_duration`)."""
     times, states, regarded, report = read_states(result_dir)
+    if coding is not None:
+        from egosim.coding import check_duration
+
+        check_duration(coding, recording_seconds(times))
     previous = report.get("annotations") or {}
     annotated: Annotations = from_states(
         times, states, regarded, AnnotationOptions.with_min_duration(min_duration_s),

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from egosim.annotation.episodes import REGARD, Episode
-from egosim.annotation.events import bouts
+from egosim.annotation.events import bout_span, bouts, frame_seconds
 from egosim.bodymap import HANDS
 
 EYES = ("left", "right")
@@ -55,12 +55,11 @@ def regard_episodes(frames: Mapping[str, np.ndarray], timestamps: np.ndarray, op
     times = np.asarray(timestamps, dtype=float)
     if len(times) == 0:
         return []
-    frame_s = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    frame_s = frame_seconds(times)
     episodes = []
     for hand in HANDS:
         for start, stop in bouts(frames[hand], frame_s, options.merge_gap_s, options.min_duration_s):
-            offset = float(times[stop]) if stop < len(times) else float(times[-1] + frame_s)
-            episodes.append(Episode(hand, float(times[start]), offset, (), REGARD, {"frames": stop - start}))
+            episodes.append(Episode(hand, *bout_span(times, start, stop), (), REGARD, {"frames": stop - start}))
     return sorted(episodes, key=lambda e: (e.onset_s, e.limb))
 
 

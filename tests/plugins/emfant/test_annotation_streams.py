@@ -6,17 +6,15 @@ import dataclasses
 import json
 from collections import Counter
 
-import mujoco
 import numpy as np
 import pytest
 from egosim.bodymap import FRONT_LOCATIONS
 from egosim.calibration import BodyCalibration
 from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, REPORTED_DISTANCE_M, Motion
-from egosim.session import Session, Subject
+from egosim.session import Session
 from egosim.streams import McapSink
-from egosim_emfant.demo_motion import lowest_point
+from egosim_emfant.demo_motion import posed_session
 from egosim_emfant.embodiment import EmfantEmbodiment
-from egosim_emfant.model import build_model
 
 AGE = 6.0
 #: Left hand laid on the left belly; right arm from resting at the side to the hand held in front of the face
@@ -40,26 +38,7 @@ def bodymap(body):
 
 def _session(n_frames: int = 36) -> Session:
     """Keypoints of the moving body standing on the floor at z = 0 (like test_retarget's hand on the chest)."""
-    im = build_model(BodyCalibration.for_age(AGE), muscles=False)
-    m = im.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = m.qpos0
-    mujoco.mj_kinematics(m, d)
-    stand = -lowest_point(m, d) - 0.001
-    pos = np.zeros((n_frames, 25, 3))
-    for i in range(n_frames):
-        u = 0.5 - 0.5 * np.cos(np.pi * min(1.0, i / ARRIVED))
-        h = np.zeros(37)
-        for name in set(START) | set(END):
-            a, b = START.get(name, 0.0), END.get(name, 0.0)
-            h[im.joint_names.index(name)] = np.radians(a + u * (b - a))
-        q = m.qpos0.copy()
-        q[2] = stand
-        q[im.qpos_adr] = im.coupled_hinges(h)
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        pos[i] = d.site_xpos[im.keypoint_site]
-    return Session(pos, np.ones((n_frames, 25)), fps=30.0, subject=Subject(age_months=AGE))
+    return posed_session(BodyCalibration.for_age(AGE), START, END, n_frames=n_frames, ramp_frames=ARRIVED)
 
 
 def _read(path, topic: str) -> list[dict]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import mujoco
 import numpy as np
 import pytest
 from egosim.calibration import BodyCalibration, calibrate
@@ -12,9 +11,8 @@ from egosim.errors import InputError
 from egosim.metrics import evaluate
 from egosim.plugin import Motion
 from egosim.session import Session, Subject
-from egosim_emfant.demo_motion import demo_session, lowest_point
+from egosim_emfant.demo_motion import demo_session, posed_session
 from egosim_emfant.embodiment import EmfantEmbodiment
-from egosim_emfant.model import build_model
 
 
 class RecordingSink:
@@ -99,29 +97,10 @@ def test_streams_at_the_session_rate_and_at_1khz(demo):
 
 def _self_touch_session(age: float = 6.0, n_frames: int = 40) -> Session:
     """The right hand reaches to the chest and stays there; the left arm is held away from the body."""
-    im = build_model(BodyCalibration.for_age(age), muscles=False)
-    m = im.model
-    d = mujoco.MjData(m)
     touch = {"r_shoulder_abduction": 40, "r_elbow_flexion": 135, "r_shoulder_rotation": 60,
              "l_shoulder_abduction": 45, "l_elbow_flexion": 20}  # fmt: skip
     start = {"r_shoulder_abduction": 60, "r_elbow_flexion": 40, "l_shoulder_abduction": 45, "l_elbow_flexion": 20}
-    pos = np.zeros((n_frames, 25, 3))
-    d.qpos[:] = m.qpos0
-    mujoco.mj_kinematics(m, d)
-    stand = -lowest_point(m, d) - 0.001  # soles 1 mm into the floor at z = 0
-    for i in range(n_frames):
-        u = 0.5 - 0.5 * np.cos(np.pi * min(1.0, i / 15))
-        h = np.zeros(37)
-        for name in set(touch) | set(start):
-            a, b = start.get(name, 0.0), touch.get(name, 0.0)
-            h[im.joint_names.index(name)] = np.radians(a + u * (b - a))
-        q = m.qpos0.copy()
-        q[2] = stand
-        q[im.qpos_adr] = im.coupled_hinges(h)
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        pos[i] = d.site_xpos[im.keypoint_site]
-    return Session(pos, np.ones((n_frames, 25)), fps=30.0, subject=Subject(age_months=age))
+    return posed_session(BodyCalibration.for_age(age), start, touch, n_frames=n_frames, ramp_frames=15)
 
 
 @pytest.mark.parametrize("self_touch_only", [False, True])
