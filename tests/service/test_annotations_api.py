@@ -423,12 +423,19 @@ def test_record_results_stores_the_dict_form_and_keeps_the_rows(tmp_path):
     db.dispose()
 
 
-def test_behaviour_topics_are_not_marker_rows():
-    from egosim.annotation import detect
-    from egosim.jobs.results import BEHAVIOUR_TOPICS
+def test_behaviour_topics_are_not_marker_rows(tmp_path):
+    """A plugin's own /annotations/ message is a marker row; the behaviour topics (events come from the report,
+    per-frame states would be a row per frame) are not."""
+    from egosim.annotation.topics import BEHAVIOUR_TOPICS
+    from egosim.jobs.results import read_annotations
+    from egosim.streams import McapSink
 
-    assert set(BEHAVIOUR_TOPICS) == {detect.TOUCH_EVENTS_TOPIC, detect.REGARD_EVENTS_TOPIC, detect.CONTACT_STATE_TOPIC,
-                                     detect.REGARD_STATE_TOPIC}
+    path = tmp_path / "streams.mcap"
+    with McapSink(path) as sink:
+        sink.write_json("/annotations/hand_to_face", 0, {"label": "marker"})
+        for t, topic in enumerate(BEHAVIOUR_TOPICS):
+            sink.write_json(topic, t, {"label": topic})
+    assert [row["label"] for row in read_annotations(path)] == ["marker"]
 
 
 # -- PostgreSQL + Redis + a real worker: the coding goes through Celery to the real pipeline ----------------

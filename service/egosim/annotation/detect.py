@@ -14,14 +14,8 @@ from egosim.annotation.episodes import Coding, Episode
 from egosim.annotation.events import EventOptions, frame_seconds, recording_seconds, touch_episodes
 from egosim.annotation.regard import RegardOptions, babybench_regard, regard_episodes, regard_frames
 from egosim.annotation.summary import regard_summary, touch_summary
+from egosim.annotation.topics import CONTACT_STATE_TOPIC, REGARD_EVENTS_TOPIC, REGARD_STATE_TOPIC, TOUCH_EVENTS_TOPIC
 from egosim.bodymap import HANDS, LOCATIONS, BodyMap
-
-CONTACT_STATE_TOPIC = "/annotations/contact_state"
-REGARD_STATE_TOPIC = "/annotations/regard_state"
-TOUCH_EVENTS_TOPIC = "/annotations/self_touch"
-REGARD_EVENTS_TOPIC = "/annotations/hand_regard"
-#: Per-frame topics: the service's annotation rows come from the event topics only.
-STATE_TOPICS = (CONTACT_STATE_TOPIC, REGARD_STATE_TOPIC)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from egosim.annotation.episodes import Coding, Episode
 from egosim.annotation.summary import distributions
+from egosim.annotation.topics import BEHAVIOUR_TOPICS
 from egosim.db.models import (
     Annotation,
     AnnotationEvent,
@@ -32,11 +33,8 @@ log = logging.getLogger("egosim.jobs")
 
 #: annotation rows kept per job (the MCAP keeps everything)
 MAX_ANNOTATIONS = 100_000
-#: the behaviour annotation's topics (egosim.annotation.detect, not imported here: it needs numpy and the API does
-#: not) are no marker rows: their episodes are stored as events from report["annotations"], and the per-frame
-#: states would be one row per frame
-BEHAVIOUR_TOPICS = ("/annotations/self_touch", "/annotations/hand_regard", "/annotations/contact_state",
-                    "/annotations/regard_state")
+#: the behaviour annotation's topics are no marker rows: their episodes are stored as events from
+#: report["annotations"], and the per-frame states would be one row per frame (BEHAVIOUR_TOPICS)
 
 
 def _number(value: Any) -> float | None:
