@@ -134,8 +134,9 @@ def test_egosim_annotation_of_the_clean_motion_finds_exactly_the_truth():
     egosim.annotation (no minimum duration, no gap bridging), on the clean motion: event F1 1, distance 0."""
     _bundled()
     import mujoco
-    from egosim.annotation.compare import coding_of, compare
+    from egosim.annotation.compare import compare
     from egosim.annotation.contacts import label_contacts
+    from egosim.annotation.episodes import Coding
     from egosim.annotation.events import EventOptions, touch_episodes
     from egosim.annotation.regard import RegardOptions, regard_episodes, regard_frames
     from egosim.calibration import BodyCalibration
@@ -165,7 +166,7 @@ def test_egosim_annotation_of_the_clean_motion_finds_exactly_the_truth():
     found += regard_episodes(regard_frames(messages), times, RegardOptions(min_duration_s=0.0, merge_gap_s=0.0))
     truth = read_coding([FILES["truth"]])
     assert sorted(map(_key, found)) == sorted(map(_key, truth.episodes))
-    result = compare(coding_of(found, fps=S.FPS, duration_s=60.0), truth, min_duration_s=0.28)
+    result = compare(Coding(found, fps=S.FPS, duration_s=60.0, source="detected"), truth, min_duration_s=0.28)
     assert result["event_f1"]["all"] == 1.0
     assert result["total_variation"] == {"LH": 0.0, "RH": 0.0}
 
