@@ -35,6 +35,11 @@ TRUNK_KEYPOINTS = np.isin(np.array(BODY_25), ("MidHip", "RHip", "LHip", "Neck", 
 DAMPING = 1e-9
 #: Posture weight of hinges that move no keypoint site (their Jacobian column is zero in every pose).
 UNOBSERVED_POSTURE_WEIGHT = 1e-3
+#: Posture weight of the trunk's hinges (TRUNK_HINGES), as strong as the default pull towards the previous
+#: frame: their split settles within a few frames, and it stays small against any keypoint's pull (10° of
+#: trunk bend costs what 1.7 mm of one keypoint's error does).
+TRUNK_POSTURE_WEIGHT = 1e-4
+TRUNK_HINGES = ("hip_lean1", "hip_rot1", "hip_bend1", "hip_lean2", "hip_rot2", "hip_bend2", "chest_lean", "chest_rot")
 #: Largest hinge or root-rotation change per iteration (rad): a trust region against wild Gauss-Newton steps.
 MAX_STEP = 0.35
 #: Step halvings tried when an iteration increases the cost.
@@ -94,6 +99,7 @@ class KeypointIK:
         *,
         posture_weight: float = 1e-7,
         smoothness_weight: float = 1e-4,
+        trunk_posture_weight: float = TRUNK_POSTURE_WEIGHT,
         tolerance: float = 1e-4,
         max_iterations: int = 30,
     ) -> None:
@@ -140,6 +146,11 @@ class KeypointIK:
         self.unobserved = self._unobserved_hinges()
         # joints no keypoint can see (wrist rotations, mitten fingers) are held firmly at the relaxed pose
         self.posture = np.where(self.unobserved, UNOBSERVED_POSTURE_WEIGHT, posture_weight)
+        # the trunk's hinges lie in series along the spine: the pelvis and shoulder keypoints see their sum, not
+        # how it is split, and against the smoothness prior alone the split drifts (lumbar twist -15° against
+        # chest twist +11° on the scripted session, turning the belly a centimetre under a touching hand)
+        trunk = np.isin(np.array(self.ind_names), [f"robot:{n}" for n in TRUNK_HINGES])
+        self.posture = np.where(trunk & ~self.unobserved, max(trunk_posture_weight, posture_weight), self.posture)
         self.posture_weight = posture_weight
         self.secondary = np.isin(np.array(self.ind_names), body.secondary)
 

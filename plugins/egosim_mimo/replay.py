@@ -30,9 +30,11 @@ from egosim.plugin import (  # noqa: E402
 )
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
+from egosim_mimo.bodymap import mimo_body_map  # noqa: E402
 from egosim_mimo.geometry import lowest_point  # noqa: E402
 from egosim_mimo.ik import LIMIT_MARGIN  # noqa: E402
 from egosim_mimo.model import BodyModel  # noqa: E402
+from egosim_mimo.proximity import LimbGaps  # noqa: E402
 from egosim_mimo.touch import SKIN_STIFFNESS_N_PER_M, TouchSensors, contact_loads  # noqa: E402
 
 NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
@@ -145,6 +147,7 @@ class Replayer:
 
         want = set(modalities)
         touch = TouchSensors(m, self.body.touch_spacing, float(opt["touch_scale"])) if "touch" in want else None
+        gaps = LimbGaps(m, _limb_bodies(m), REPORTED_DISTANCE_M) if touch is not None else None
         renderer = self._renderer() if "vision" in want else None
         hands = HandViews(m, self.width, self.height, float(opt["vision_fov_deg"])) if want & {"touch", "vision"} else None
         every = max(1, int(opt["vision_every"]))
@@ -243,7 +246,7 @@ class Replayer:
                 )
                 timing["write"] += time.perf_counter() - clock
                 clock = time.perf_counter()
-                sink.write_json(CONTACTS_TOPIC, t_ns, contacts_message(m, d, touch), "egosim.Contacts")
+                sink.write_json(CONTACTS_TOPIC, t_ns, contacts_message(m, d, touch, gaps), "egosim.Contacts")
                 timing["contacts"] += time.perf_counter() - clock
                 if applied:
                     frames_with_touch += 1
@@ -320,31 +323,42 @@ class Replayer:
         )
 
 
-def contacts_message(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors) -> dict[str, Any]:
+def _limb_bodies(m: mujoco.MjModel) -> list[int]:
+    return [m.body(name).id for names in mimo_body_map(m).limbs.values() for name in names]
+
+
+def _contact(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors, bodies, surface_points, dist: float) -> dict:
+    pair, points, taxels = [], [], []
+    for body, point in zip(bodies, surface_points):
+        body = int(body)
+        pair.append(m.body(body).name if body else "floor")
+        points.append(np.round(d.xmat[body].reshape(3, 3).T @ (point - d.xpos[body]), 6).tolist())
+        taxels.append(touch.taxels_near(body, points[-1]) if body and dist < 0 else (0 if body else None))
+    force = SKIN_STIFFNESS_N_PER_M * max(-dist, 0.0)
+    return {"bodies": pair, "points": points, "force": round(force, 6), "taxels": taxels, "distance": round(dist, 6)}
+
+
+def contacts_message(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors, gaps: LimbGaps | None = None) -> dict[str, Any]:
     """This frame's contacts for annotation (``/touch/contacts``): both bodies, the point on each body's surface
-    in its own frame, the skin-model normal force and the sensors within reach on each side."""
+    in its own frame, the skin-model normal force and the sensors within reach on each side. Overlaps are
+    MuJoCo's contacts; a limb's gaps come from `gaps` (distance queries) when given."""
     n = d.ncon
-    if n == 0:
-        return {"contacts": []}
-    geoms = d.contact.geom[:n]
-    bodies = m.geom_bodyid[geoms]  # (n, 2)
-    keep = bodies[:, 0] != bodies[:, 1]
-    normal = d.contact.frame[:n, :3]
-    dist = d.contact.dist[:n]
     out = []
-    for i in np.flatnonzero(keep):
-        pair, points, taxels = [], [], []
-        for side, sign in ((0, -1.0), (1, 1.0)):
-            body = int(bodies[i, side])
+    if n:
+        geoms = d.contact.geom[:n]
+        bodies = m.geom_bodyid[geoms]  # (n, 2)
+        normal = d.contact.frame[:n, :3]
+        dist = d.contact.dist[:n]
+        for i in range(n):
+            b1, b2 = int(bodies[i, 0]), int(bodies[i, 1])
+            if b1 == b2 or (gaps is not None and dist[i] > 0 and gaps.covers(b1, b2)):
+                continue
             # the normal points from geom1 to geom2 and the position is midway: each surface is half the
             # (signed) distance away from it
-            point = d.contact.pos[i] + sign * normal[i] * dist[i] / 2
-            pair.append(m.body(body).name if body else "floor")
-            points.append(np.round(d.xmat[body].reshape(3, 3).T @ (point - d.xpos[body]), 6).tolist())
-            taxels.append(touch.taxels_near(body, points[-1]) if body and dist[i] < 0 else (0 if body else None))
-        force = SKIN_STIFFNESS_N_PER_M * max(-float(dist[i]), 0.0)
-        out.append({"bodies": pair, "points": points, "force": round(force, 6), "taxels": taxels,
-                    "distance": round(float(dist[i]), 6)})  # fmt: skip
+            half = normal[i] * dist[i] / 2
+            out.append(_contact(m, d, touch, (b1, b2), (d.contact.pos[i] - half, d.contact.pos[i] + half), float(dist[i])))
+    for gap in gaps.gaps(m, d) if gaps is not None else ():
+        out.append(_contact(m, d, touch, m.geom_bodyid[[gap.geom1, gap.geom2]], (gap.point1, gap.point2), gap.distance))
     return {"contacts": out}
 
 

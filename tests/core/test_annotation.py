@@ -164,6 +164,20 @@ def test_event_matching_is_one_to_one_within_the_onset_tolerance():
     assert [(d.onset_s, c.onset_s) for d, c in pairs] == [(1.0, 1.05)]
 
 
+def test_a_detection_of_a_too_short_coded_touch_is_neither_a_hit_nor_a_false_alarm():
+    coded = Coding([_episode("LH", 2.0, 3.0, "5L"), _episode("LH", 6.0, 6.2, "3L")], fps=FPS, duration_s=20.0)
+    # the 0.2 s touch was found but came out 0.32 s long; the 9 s one was never coded
+    detected = Coding([_episode("LH", 2.0, 3.0, "5L"), _episode("LH", 5.96, 6.28, "3L"), _episode("LH", 9.0, 9.5, "3L")],
+                      fps=FPS, duration_s=20.0)  # fmt: skip
+    result = compare(detected, coded)
+    events = result["events"]["LH"]
+    assert result["episodes"]["borderline"] == 1
+    assert (events["matched"], events["detected"], events["coded"]) == (1, 2, 1)
+    assert events["precision"] == 0.5 and events["recall"] == 1.0
+    assert result["distribution"]["detected"]["LH"]["left_leg"] == 0.5  # the 9 s touch; the borderline one is out
+    assert compare(Coding(detected.episodes[:2], fps=FPS, duration_s=20.0), coded)["event_f1"]["LH"] == 1.0
+
+
 def test_compare_scores_and_finds_a_clock_offset():
     coded = Coding([_episode("LH", 2.0, 3.0, "5L"), _episode("LH", 6.0, 7.5, "3L"), _episode("RH", 4.0, 5.0, "13R"),
                     _episode("RH", 9.0, 9.2, "5R"), _episode("LH", 11.0, 13.0, kind=REGARD)],

@@ -6,7 +6,10 @@ were found, and whether the frames agree.
   "left hand → left leg 13 % vs 9 %");
 * events: per limb, detected and coded episodes are paired one to one (closest onsets first) when their onsets
   differ by at most `onset_tolerance_s`; precision, recall, F1, and "located" F1 that also needs the same first
-  region; the same for hand regard;
+  region; the same for hand regard. A detection left over that pairs with a coded touch *shorter* than the
+  minimum ("borderline") is neither a hit nor a false alarm, and is left out of the distributions too: the
+  touch is real and was found, only its length fell on the other side of the 280 ms line (one frame at 25 fps
+  decides that), and counting it on one side only would compare the threshold, not the touches;
 * frames: Cohen's κ of the per-frame label (the region being touched, or none) per limb and pooled;
 * clocks: video and session clocks differ, so the coded times are shifted by every whole frame within
   ±`max_offset_s` and the shift with the best pooled κ is reported (metrics at zero shift and at the best).
@@ -90,7 +93,17 @@ def _scores(tp: int, n_detected: int, n_coded: int) -> dict[str, float | None]:
     return {"precision": precision, "recall": recall, "f1": f1}
 
 
-def event_scores(detected: list[Episode], coded: list[Episode], limbs: Sequence[str], tolerance_s: float) -> dict[str, Any]:
+def borderline(
+    detected: Sequence[Episode], coded: Sequence[Episode], short: Sequence[Episode], tolerance_s: float
+) -> list[Episode]:
+    """Detections that pair with no counted coded episode but with a coded one too short to count (`short`)."""
+    paired = {id(d) for d, _ in match_events(detected, coded, tolerance_s)}
+    return [d for d, _ in match_events([d for d in detected if id(d) not in paired], short, tolerance_s)]
+
+
+def event_scores(
+    detected: list[Episode], coded: list[Episode], limbs: Sequence[str], tolerance_s: float
+) -> dict[str, Any]:
     per: dict[str, Any] = {}
     for limb in [*limbs, "all"]:
         d = [e for e in detected if limb == "all" or e.limb == limb]
@@ -183,11 +196,16 @@ def compare(
     )
     n_frames = max(1, int(math.ceil(length / frame_s)))
 
+    # detections of coded touches that fell under the minimum: out of the event scores and the distributions
+    short = [e for e in coded.touches() if e.duration_s < min_duration_s - 1e-9]
+    dropped = {id(e) for e in borderline(det.touches(), cod.touches(), short, onset_tolerance_s)}
+    touches_d = [e for e in det.touches() if id(e) not in dropped]
+
     def scores(coded_episodes: list[Episode]) -> dict[str, Any]:
         touches_c = [e for e in coded_episodes if e.kind == "self_touch"]
         regards_c = [e for e in coded_episodes if e.kind == "hand_regard"]
         return {
-            "events": event_scores(det.touches(), touches_c, LIMBS, onset_tolerance_s),
+            "events": event_scores(touches_d, touches_c, LIMBS, onset_tolerance_s),
             "kappa": _kappas(det.touches(), touches_c, LIMBS, n_frames, frame_s),
             # hand regard is compared only where it was coded (TinyTouch and Datavyu files do not code it)
             "hand_regard_events": event_scores(det.regards(), regards_c, HANDS, onset_tolerance_s) if regards_c else None,
@@ -207,19 +225,19 @@ def compare(
     aligned = scores(_shift(cod.episodes, best_s)) if best_s else at_zero
 
     distributions = {
-        "detected": {h: region_distribution(det.episodes, h) for h in HANDS},
+        "detected": {h: region_distribution(touches_d, h) for h in HANDS},
         "coded": {h: region_distribution(cod.episodes, h) for h in HANDS},
     }
     tv, js, tv_loc = {}, {}, {}
     for hand in HANDS:
-        tv[hand], js[hand] = _distances(det.touches(), cod.touches(), hand, region_distribution)
-        tv_loc[hand], _ = _distances(det.touches(), cod.touches(), hand, location_distribution)
+        tv[hand], js[hand] = _distances(touches_d, cod.touches(), hand, region_distribution)
+        tv_loc[hand], _ = _distances(touches_d, cod.touches(), hand, location_distribution)
     difference = {h: {r: distributions["detected"][h][r] - distributions["coded"][h][r] for r in REGIONS} for h in HANDS}
     regard = at_zero["hand_regard_events"]
     return {
         "min_duration_s": min_duration_s,
         "onset_tolerance_s": onset_tolerance_s,
-        "episodes": {"detected": det.episode_counts(), "coded": cod.episode_counts(),
+        "episodes": {"detected": det.episode_counts(), "coded": cod.episode_counts(), "borderline": len(dropped),
                      "detected_hand_regard": len(det.regards()), "coded_hand_regard": len(cod.regards())},
         "total_variation": tv,
         "jensen_shannon": js,

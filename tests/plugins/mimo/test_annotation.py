@@ -1,8 +1,9 @@
 """MIMo annotates the scripted self-touch session end to end: `egosim retarget … --coding` and `egosim annotate`
 on the noisy keypoints, scored against the scripted truth; the TinyTouch export re-imports to the same events.
 
-The bounds are what the detection achieves today with margin to spare (docs/benchmarks/annotation.md has the
-measured numbers; #12's targets are F1 ≥ 0.9 and TV ≤ 0.10, not yet met on noisy keypoints)."""
+#12's target F1 ≥ 0.9 is held with two false alarms to spare (0.94 measured); TV is measured 0.05 / 0.10 (the
+target is ≤ 0.10: a left hand that slides 1–4 mm along its shin counts as touching it, where the truth keeps
+3–5 mm), bounded here with the same spare (docs/benchmarks/annotation.md has the measured numbers)."""
 
 from __future__ import annotations
 
@@ -37,8 +38,8 @@ def test_report_has_annotations_scored_against_the_truth(job):
         assert sum(annotations["self_touch"]["distribution"][hand].values()) == pytest.approx(1.0)
     assert annotations["hand_regard"]["episodes"] >= 4
     c = annotations["comparison"]
-    assert c["event_f1"]["all"] >= 0.7, c["events"]["all"]
-    assert c["events"]["all"]["located_f1"] >= 0.7
+    assert c["event_f1"]["all"] >= 0.9, c["events"]["all"]
+    assert c["events"]["all"]["located_f1"] >= 0.9
     assert max(c["total_variation"].values()) <= 0.15, c["total_variation"]
     assert c["hand_regard"]["event_f1"]["all"] >= 0.9, c["hand_regard"]
     assert c["kappa"]["all"] >= 0.85

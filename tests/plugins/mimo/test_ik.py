@@ -50,7 +50,7 @@ def test_jacobian_matches_finite_differences(ik):
 
 def test_recovers_known_joint_angles(mimo_body6):
     body, model = mimo_body6
-    ik = KeypointIK(model, body, tolerance=1e-8, smoothness_weight=0.0, posture_weight=0.0)
+    ik = KeypointIK(model, body, tolerance=1e-8, smoothness_weight=0.0, posture_weight=0.0, trunk_posture_weight=0.0)
     rng = np.random.default_rng(2)
     for _ in range(3):
         truth = _pose(ik, rng)
@@ -100,7 +100,9 @@ def test_extended_joint_set_fits_its_own_poses_and_recovers_the_limbs(body6):
         ik.root_pos = np.array([0.05, 0.02, 0.3])
         ik.q_prev = None
         res = ik.solve(targets, np.ones(25, bool), max_iterations=200)
-        assert res.residual_m < 1e-4  # the default posture weight's pull on the redundant joints: ~0.02 mm
+        # the posture weights' pull on the redundant joints: ~0.02 mm, and up to ~0.25 mm from the trunk's
+        # (these random poses bend and twist the trunk by up to 10°, see TRUNK_POSTURE_WEIGHT)
+        assert res.residual_m < 4e-4
         error = np.degrees(np.abs(ik.q - truth))
         assert error[limb].max() < 0.5, dict(zip(np.array(names)[limb], error[limb].round(2)))
         for b, quat in arms.items():
@@ -172,3 +174,24 @@ def test_a_cold_start_finds_a_supine_infant_from_one_frame():
         out = solve_sequence(cold, keypoints[t : t + 1], valid[t : t + 1])
         errors.append(np.linalg.norm(out["sites"][0] - keypoints[t], axis=-1).mean())
     assert max(errors) < 1e-3, np.round(np.array(errors) * 1000, 1)
+
+
+def test_the_trunk_twist_split_settles_instead_of_drifting(ik):
+    """The pelvis and shoulder keypoints see only the sum of the trunk's twists: started from a pose that splits
+    it as lumbar -15° / chest +11° (the drift once seen on the scripted session), frames of the same target
+    bring the split back near the relaxed one within a second instead of keeping it (smoothness alone would)."""
+    rng = np.random.default_rng(6)
+    truth = _pose(ik, rng, 0.15)
+    names = list(ik.ind_names)
+    lumbar, chest = names.index("robot:hip_rot1"), names.index("robot:chest_rot")
+    truth[[lumbar, chest]] = np.radians(-2.0), 0.0
+    target = _targets(ik, truth, [0, 0, 0.3], [1, 0, 0, 0])
+    twisted = truth.copy()
+    twisted[[lumbar, chest]] = np.radians(-15.0), np.radians(11.0)
+    ik.reset()
+    ik.set_state(np.array([0, 0, 0.3]), np.array([1.0, 0, 0, 0]), ik.coupling @ twisted)
+    ik.q_prev = ik.q.copy()
+    for _ in range(25):
+        ik.solve(target, np.ones(25, bool))
+    assert abs(np.degrees(ik.q[lumbar]) + 2.0) < 3.0
+    assert abs(np.degrees(ik.q[chest])) < 3.0
