@@ -82,21 +82,45 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_triangulate(args: argparse.Namespace) -> int:
-    from egosim.io import write_output
-    from egosim.triangulation import triangulate_views
+    from pathlib import Path
 
-    session, report = triangulate_views(
+    from egosim.io import write_output
+    from egosim.triangulation import triangulate_people
+    from egosim.triangulation.people import combined_summary
+    from egosim.triangulation.views import select_person
+
+    people = triangulate_people(
         args.calibration,
         list(args.views),
         fps=args.fps,
         min_confidence=args.min_confidence,
         max_reprojection_px=args.max_reprojection_px,
         up_axis=args.up_axis,
+        association_px=args.association_px,
     )
-    write_output(session, args.output)
-    if args.report:
-        report.write(args.report)
-    _print_json(report.summary())
+    ids, how, warnings = people.choose(args.person)
+    everyone = str(args.person).strip().lower() == "all"
+
+    def numbered(path: str, n: int) -> str:  # OUT -> <stem>_p<N><ext> (CONTRACT §12)
+        p = Path(path)
+        return str(p.with_name(f"{p.stem}_p{n}{p.suffix}")) if everyone else path
+
+    outputs, reports = [], []
+    for n in ids:
+        session, report = select_person(people, n, how, warnings)
+        write_output(session, numbered(args.output, n))
+        outputs.append(numbered(args.output, n))
+        if args.report:
+            report.write(numbered(args.report, n))
+        reports.append(report)
+    shown = set()
+    for report in reports:
+        for line in report.warnings:
+            if line not in shown:
+                shown.add(line)
+                print(f"egosim: warning: {' '.join(line.split())}", file=sys.stderr)
+    summary = combined_summary(people, ids) | {"outputs": outputs} if everyone else reports[0].summary()
+    _print_json(summary)
     return 0
 
 
@@ -228,6 +252,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-reprojection-px", type=float, default=15.0, dest="max_reprojection_px")
     p.add_argument("--up-axis", dest="up_axis", choices=["x", "y", "z", "-x", "-y", "-z"])
     p.add_argument("--report", help="also write per-keypoint and per-frame reprojection errors (JSON)")
+    p.add_argument("--person", default="auto", help="who to triangulate when several people are in view: auto (the "
+                   "infant if one body is clearly the smallest, else the person seen by most cameras), infant, all "
+                   "(-o x.npz writes x_p0.npz, x_p1.npz, …) or a person number N (0 = seen by most cameras)")  # fmt: skip
+    p.add_argument("--association-px", type=float, default=20.0, dest="association_px",
+                   help="median reprojection error (px) under which a view belongs to a person (default 20; "
+                   "5%% of the person's size in the image when larger)")  # fmt: skip
     p.set_defaults(func=cmd_triangulate)
 
     p = sub.add_parser("retarget", help="calibrate, retarget, replay; write report.json and streams.mcap")
@@ -253,6 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: annotations.json and the figures")
     p.set_defaults(func=cmd_annotate)
 
+    from egosim.analysis.cli import add_compare_command  # CONTRACT §9
+
+    add_compare_command(sub)
+
     p = sub.add_parser("calibrate", help="print the body calibration estimated from a session")
     _add_input_arguments(p)
     p.set_defaults(func=cmd_calibrate)
@@ -274,6 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", choices=["manual", "reviewed"], default="manual", help="reviewed: an expert's corrections of detections")
     p.add_argument("-o", "--output", required=True, help="output JSON (the coding and its summary)")
     p.set_defaults(func=cmd_coding_import)
+
+    from egosim.batch import add_parser as add_batch_parser  # CONTRACT §9
+
+    add_batch_parser(sub)
 
     try:
         from egosim.server_cli import add_commands

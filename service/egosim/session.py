@@ -27,6 +27,15 @@ from egosim.keypoints import BODY_25
 FORMAT_TAG = "egosim-session-v1"
 #: Sessions longer than this are refused: a guard against huge or corrupt frame counts (~5.5 h at 100 Hz).
 MAX_FRAMES = 2_000_000
+#: Coordinates farther than this from the origin (metres, after unit conversion) are refused as corrupt.
+MAX_COORDINATE_M = 1e4
+#: Sessions whose timestamps span more than this (seconds, ~115 days) are refused (stream times are uint64 ns).
+MAX_DURATION_S = 1e7
+#: Array files (`.npz` members) whose declared decompressed size exceeds this are refused before decompressing;
+#: EGOSIM_MAX_ARRAY_BYTES overrides it (the default holds ~380 000 frames of a canonical session).
+MAX_ARRAY_BYTES = 256 * 1024 * 1024
+#: The JSON `meta` of a canonical file (provenance, notes) is refused beyond this size.
+MAX_META_BYTES = 1024 * 1024
 T_ = TypeVar("T_")
 
 
@@ -174,6 +183,123 @@ def validate_shapes(positions: np.ndarray, confidence: np.ndarray, n_names: int,
         raise InputError("every keypoint is missing (all NaN): the file holds no usable positions")
 
 
+def max_array_bytes() -> int:
+    """The decompressed-size limit of array files: EGOSIM_MAX_ARRAY_BYTES, else `MAX_ARRAY_BYTES`."""
+    try:
+        return max(1, int(os.environ.get("EGOSIM_MAX_ARRAY_BYTES", MAX_ARRAY_BYTES)))
+    except ValueError:
+        return MAX_ARRAY_BYTES
+
+
+def check_npy_header(fh: Any, available: int, what: str) -> tuple[tuple[int, ...], np.dtype]:
+    """Read an `.npy` header without reading the data: refuse arrays that promise more frames than egosim accepts,
+    more bytes than the file (or zip member) holds, or more than `max_array_bytes()`."""
+    try:
+        version = np.lib.format.read_magic(fh)
+        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, dtype = reader(fh)
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
+        raise InputError(f"{what}: damaged NumPy header ({str(exc)[:80]})") from exc
+    if shape and shape[0] > MAX_FRAMES:
+        raise InputError(f"{what}: {shape[0]} frames is more than the {MAX_FRAMES} egosim accepts; split the session")
+    size = float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if size > available:
+        raise InputError(f"{what}: the array header promises {tuple(shape)} but the file is shorter; it is truncated")
+    if size > max_array_bytes():
+        raise InputError(
+            f"{what}: the array {tuple(shape)} would take {size / 2**20:.0f} MiB, more than the "
+            f"{max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
+        )
+    return tuple(shape), dtype
+
+
+def check_npz_members(path: str | os.PathLike[str], what: str) -> None:
+    """Before anything is decompressed: every member's declared size (zip header) and `.npy` header must fit
+    `max_array_bytes()` in total. A no-op for files that are not zip archives."""
+    try:
+        if not zipfile.is_zipfile(path):
+            return
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+            declared = sum(info.file_size for info in infos)
+            if len(infos) > 1000 or declared > max_array_bytes():
+                raise InputError(
+                    f"{what}: the archive expands to {declared / 2**20:.0f} MiB in {len(infos)} members, more than "
+                    f"the {max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
+                )
+            for info in infos:
+                if info.filename.endswith(".npy"):
+                    with zf.open(info) as member:  # reads (and inflates) only the header's first bytes
+                        check_npy_header(member, info.file_size, f"{what}:{info.filename}")
+    except (OSError, zipfile.BadZipFile, EOFError, NotImplementedError, RuntimeError) as exc:
+        raise InputError(f"{what}: not a readable .npz archive ({type(exc).__name__}: {str(exc)[:100]})") from exc
+
+
+def refuse_infinite(values: np.ndarray, what: str = "positions") -> None:
+    """Missing values are NaN; ±inf is corrupt data, refused before a session turns it into "missing"."""
+    values = np.asarray(values)
+    if values.dtype.kind == "f" and np.isinf(values).any():
+        where = ", ".join(str(int(i)) for i in np.argwhere(np.isinf(values))[0])
+        raise InputError(
+            f"{what} hold ±inf (first at index [{where}]); write missing keypoints as NaN (or leave them empty)"
+        )
+
+
+def validate_session(session: Session | Session2D) -> None:
+    """The checks every imported session passes at the door (CLI and API alike), each an InputError that names
+    the field and the fix. NaN positions are missing keypoints (CONTRACT §2); everything else must be finite."""
+    values = session.positions if isinstance(session, Session) else session.pixels
+    what = "positions" if isinstance(session, Session) else "pixel coordinates"
+    refuse_infinite(values, what)
+    with np.errstate(invalid="ignore"):
+        big = np.abs(values) > (MAX_COORDINATE_M if isinstance(session, Session) else 1e7)
+    if big.any():
+        t = int(np.argwhere(big)[0][0 if isinstance(session, Session) else 1])
+        limit = f"{MAX_COORDINATE_M:g} m" if isinstance(session, Session) else "1e7 pixels"
+        raise InputError(
+            f"{what} reach {float(np.nanmax(np.abs(values))):.3g} (first at frame {t}), beyond {limit}: the file "
+            "is corrupt or its units are wrong; pass units=mm|cm|m or fix the file"
+        )
+    conf = session.confidence
+    if not np.isfinite(conf).all() or (conf < 0).any() or (conf > 1 + 1e-6).any():
+        bad = conf[~(np.isfinite(conf) & (conf >= 0) & (conf <= 1 + 1e-6))]
+        raise InputError(f"confidence must be in [0, 1] (NaN or 0 = missing), got {float(bad.flat[0])!r}; rescale it")
+    if not (np.isfinite(session.fps) and 0 < session.fps <= 1e6):
+        raise InputError(f"frame rate must be a positive number up to 1e6, got {session.fps!r}; pass --fps N")
+    if isinstance(session, Session):
+        ts = np.asarray(session.timestamps, dtype=np.float64)
+        if not np.isfinite(ts).all():
+            raise InputError(
+                f"timestamps must be finite, frame {int(np.flatnonzero(~np.isfinite(ts))[0])} is "
+                f"{float(ts[~np.isfinite(ts)][0])}; fix the time column or drop it (times then follow the frame rate)"
+            )
+        steps = np.diff(ts)
+        if (steps <= 0).any():
+            i = int(np.flatnonzero(steps <= 0)[0])
+            raise InputError(
+                f"timestamps must increase strictly, but frame {i + 1} ({float(ts[i + 1]):g} s) does not come after "
+                f"frame {i} ({float(ts[i]):g} s); sort the frames or drop the time column"
+            )
+        if ts.size and ts[-1] - ts[0] > MAX_DURATION_S:
+            raise InputError(f"timestamps span {ts[-1] - ts[0]:.3g} s, more than {MAX_DURATION_S:g} s; are they in seconds?")
+    age, height = session.subject.age_months, session.subject.height_m
+    for name, value, hi in (("subject age_months", age, 600.0), ("subject height_m", height, 3.0)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not (0 <= value <= hi):
+            raise InputError(f"{name} must be a number in [0, {hi:g}] or absent, got {str(value)[:40]!r}")
+    try:
+        meta = json.dumps({"provenance": session.provenance, "notes": session.notes}, allow_nan=False, default=str)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"the session's provenance or notes are not plain JSON ({str(exc)[:80]}); re-create it") from exc
+    if len(meta) > MAX_META_BYTES:
+        raise InputError(f"the session's provenance and notes take {len(meta)} bytes, more than {MAX_META_BYTES}")
+    if not isinstance(session.notes, list) or not all(isinstance(n, str) for n in session.notes):
+        raise InputError("the session's notes must be a list of strings; re-create the file with egosim import")
+    if not isinstance(session.provenance, dict):
+        raise InputError("the session's provenance must be a JSON object; re-create the file with egosim import")
+
+
 def file_sha256(path: str | os.PathLike[str]) -> str:
     """Content hash of a file or (sorted) folder, for provenance and idempotent uploads."""
     digest = hashlib.sha256()
@@ -211,16 +337,27 @@ def write_npz(path: str | os.PathLike[str], meta: dict[str, Any], **arrays: np.n
 
 def read_npz(path: str | os.PathLike[str], tag: str, build: Callable[[Any, dict[str, Any]], T_]) -> T_:
     """Open a canonical `.npz`, check its format tag and `build(arrays, meta)`; any failure is an InputError."""
+    check_npz_members(path, Path(path).name)
     try:
         with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
+            if "meta" not in data.files:
+                raise InputError(f"{Path(path).name}: not an {tag} file (no meta record)")
+            raw = str(data["meta"])
+            if len(raw) > MAX_META_BYTES:
+                raise InputError(f"{Path(path).name}: the meta record takes {len(raw)} bytes, more than {MAX_META_BYTES}")
+            meta = json.loads(raw)
+            if not isinstance(meta, dict):
+                raise InputError(f"{Path(path).name}: the meta record is not a JSON object; re-create it with egosim import")
             if meta.get("format") != tag:
-                raise InputError(f"{path}: not an {tag} file (format tag {meta.get('format')!r})")
+                raise InputError(f"{Path(path).name}: not an {tag} file (format tag {str(meta.get('format'))[:40]!r})")
             return build(data, meta)
     except InputError:
         raise
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the egosim session file ({exc}); re-create it with egosim import") from exc
+        raise InputError(
+            f"{Path(path).name}: cannot read the egosim session file ({type(exc).__name__}: {str(exc)[:100]}); "
+            "re-create it with egosim import"
+        ) from exc
 
 
 def save_session(session: Session, path: str | os.PathLike[str]) -> None:
@@ -247,6 +384,8 @@ def load_session(path: str | os.PathLike[str]) -> Session:
     """Read a canonical session file written by `save_session`."""
 
     def build(data: Any, meta: dict[str, Any]) -> Session:
+        refuse_infinite(data["positions"])
+        refuse_infinite(data["confidence"], "confidence values")
         return Session(
             positions=data["positions"],
             confidence=data["confidence"],

@@ -10,7 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -34,6 +34,28 @@ class Settings(BaseSettings):
     heartbeat_s: float = Field(2.0, gt=0)
     #: a running job whose heartbeat is older than this is considered lost (its worker died)
     stale_after_s: float = Field(30.0, gt=0)
+    # -- lost jobs (docs/reliability.md, "Lost jobs and faults") --------------------------------------------
+    #: a queued job whose last message to the broker is older than this is sent again: the message may have been
+    #: lost (a Redis restart without persistence). Duplicates are harmless (the claim runs a job once).
+    requeue_after_s: float = Field(120.0, gt=0)
+    #: how often every API process (with a broker) and every worker looks for lost and stale jobs; unset =
+    #: half the smaller of stale_after_s and requeue_after_s, at least 1 s
+    reconcile_every_s: float | None = Field(None, gt=0)
+    # -- request path (docs/reliability.md, "Request path and back-pressure") --------------------------------
+    #: API requests (/api/...) handled at once; more wait up to api_queue_timeout_s, then get 503 + Retry-After.
+    #: The DB pool and the request thread pool are sized from it, so an admitted request never waits for either.
+    api_max_in_flight: int = Field(16, ge=1, le=1000)
+    #: how long a request beyond api_max_in_flight waits (asynchronously, holding nothing) for a slot
+    api_queue_timeout_s: float = Field(5.0, ge=0)
+    #: requests waiting for a slot at most; beyond that the answer is 503 at once
+    api_max_queued: int = Field(1000, ge=0)
+    #: DB connections per process (pool size + overflow); unset = api_max_in_flight + 2 x workers + 4
+    db_pool_capacity: int | None = Field(None, ge=1, le=2000)
+    #: threads for sync routes and dependencies (anyio's limiter); unset = max(40, api_max_in_flight + 8)
+    api_threads: int | None = Field(None, ge=1, le=2000)
+    #: failed API keys per client address within auth_fail_window_s before answering 429 (in memory, per process)
+    auth_fail_limit: int = Field(30, ge=1)
+    auth_fail_window_s: float = Field(60.0, gt=0)
 
     @property
     def resolved_database_url(self) -> str:
@@ -42,12 +64,40 @@ class Settings(BaseSettings):
         return f"sqlite:///{(self.data_dir / 'egosim.sqlite3').resolve()}"
 
     @property
+    def resolved_db_pool_capacity(self) -> int:
+        """Connections per process: every admitted request (one connection at a time each), the in-process
+        workers (a job's session and its heartbeat) and a reserve for readiness checks and job recovery."""
+        needed = self.api_max_in_flight + 2 * self.workers + 4
+        return self.db_pool_capacity or needed
+
+    @property
+    def resolved_api_threads(self) -> int:
+        """Thread tokens for sync routes: every admitted request (one thread at a time each) and a reserve for
+        the rest (the failed-key guard's lookups, static files, readiness)."""
+        return self.api_threads or max(40, self.api_max_in_flight + 8)
+
+    @model_validator(mode="after")
+    def _request_path_fits(self) -> Settings:
+        if self.db_pool_capacity is not None and self.db_pool_capacity < self.api_max_in_flight + 1:
+            raise ValueError(f"EGOSIM_DB_POOL_CAPACITY ({self.db_pool_capacity}) must exceed EGOSIM_API_MAX_IN_FLIGHT "
+                             f"({self.api_max_in_flight}), or admitted requests could wait for a connection")
+        if self.api_threads is not None and self.api_threads < self.api_max_in_flight + 1:
+            raise ValueError(f"EGOSIM_API_THREADS ({self.api_threads}) must exceed EGOSIM_API_MAX_IN_FLIGHT "
+                             f"({self.api_max_in_flight}), or admitted requests could wait for a thread")
+        return self
+
+    @property
     def artifacts_dir(self) -> Path:
         return self.data_dir / "storage"
 
     @property
     def heavy_queue(self) -> str:
         return f"{self.queue_prefix}.heavy"
+
+    @property
+    def resolved_reconcile_every_s(self) -> float:
+        """Seconds between two passes of the job reconciler (stale running jobs, lost queued messages)."""
+        return self.reconcile_every_s or max(min(self.stale_after_s, self.requeue_after_s) / 2, 1.0)
 
 
 @lru_cache(maxsize=1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -251,3 +252,137 @@ def test_write_read_round_trip(s, ext):
     assert back.n_frames == s.n_frames and back.fps == pytest.approx(s.fps, rel=1e-5)
     if ext != ".trc":  # TRC holds no confidence
         np.testing.assert_allclose(back.confidence[:, keep], s.confidence[:, keep], atol=1e-6)
+
+
+# ---------------------------------------------------------------- validation at the door (issue #19)
+
+
+def _canonical(path: Path, *, pos=None, conf=None, ts=None, meta=None, frames: int = 12) -> Path:
+    """A canonical session file with one field replaced (written raw, so nothing is cleaned on the way)."""
+    from egosim.session import FORMAT_TAG, write_npz
+
+    rng = np.random.default_rng(1)
+    base = {"format": FORMAT_TAG, "fps": 30.0, "source_format": "test", "subject": {}, "provenance": {}, "notes": []}
+    write_npz(
+        path,
+        base | (meta or {}),
+        positions=rng.uniform(-0.3, 0.3, (frames, 25, 3)) if pos is None else pos,
+        confidence=np.ones((frames, 25), np.float32) if conf is None else conf,
+        timestamps=np.arange(frames) / 30.0 if ts is None else ts,
+        names=np.array(BODY_25),
+    )
+    return path
+
+
+def _with(values: np.ndarray, index, value) -> np.ndarray:
+    values = values.copy()
+    values[index] = value
+    return values
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("pos", np.inf, r"positions hold ±inf"),
+        ("pos", -np.inf, r"positions hold ±inf"),
+        ("pos", 1e300, r"positions reach .* beyond 10000 m"),
+        ("ts", np.nan, r"timestamps must be finite, frame 5"),
+        ("ts", np.inf, r"timestamps must be finite"),
+        ("ts", 0.0, r"timestamps must increase strictly, but frame 5"),
+        ("conf", np.inf, r"confidence values hold ±inf"),
+    ],
+)
+def test_canonical_files_with_bad_values_are_refused(field, value, match, tmp_path):
+    rng = np.random.default_rng(1)
+    arrays = {"pos": rng.uniform(-0.3, 0.3, (12, 25, 3)), "ts": np.arange(12) / 30.0, "conf": np.ones((12, 25), np.float32)}
+    index = {"pos": (5, 3, 0), "ts": 5, "conf": (5, 3)}[field]
+    arrays[field] = _with(arrays[field], index, value)
+    path = _canonical(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(InputError, match=match) as info:
+        read_input(path)
+    message = str(info.value)
+    assert message.startswith("bad.npz: ") and "\n" not in message and str(tmp_path) not in message
+
+
+def test_missing_keypoints_stay_nan_and_confidence_is_brought_into_range(tmp_path):
+    rng = np.random.default_rng(2)
+    pos = _with(rng.uniform(-0.3, 0.3, (12, 25, 3)), (4, 2), np.nan)  # a missing keypoint: the convention
+    conf = _with(_with(np.ones((12, 25), np.float32), (3, 3), np.nan), (6, 6), 7.0)
+    s = read_input(_canonical(tmp_path / "ok.npz", pos=pos, conf=conf))
+    assert np.isnan(s.positions[4, 2]).all() and s.confidence[4, 2] == 0
+    assert s.confidence[3, 3] == 0 and s.confidence[6, 6] == 1  # NaN = missing; above 1 clipped, with a note
+    assert any("clipped" in n for n in s.notes)
+
+
+@pytest.mark.parametrize(
+    ("meta", "match"),
+    [
+        ({"subject": {"age_months": float("nan")}}, "age_months"),
+        ({"subject": {"age_months": "nine"}}, "age_months"),
+        ({"fps": float("inf")}, "frame rate"),
+        ({"fps": "abc"}, "cannot read"),
+        ({"notes": "not a list"}, "notes"),
+        ({"provenance": {"x": float("nan")}}, "plain JSON"),
+        ({"subject": {"shoe_size": 3}}, "cannot read"),
+    ],
+)
+def test_canonical_meta_is_checked(meta, match, tmp_path):
+    with pytest.raises(InputError, match=match):
+        read_input(_canonical(tmp_path / "m.npz", meta=meta))
+
+
+def test_generic_arrays_with_bad_values(tmp_path):
+    rng = np.random.default_rng(3)
+    arr = rng.uniform(-0.3, 0.3, (10, 25, 3))
+    np.save(tmp_path / "inf.npy", _with(arr, (2, 2, 2), np.inf))
+    with pytest.raises(InputError, match="±inf"):
+        read_input(tmp_path / "inf.npy", fps=30, units="m")
+    np.save(tmp_path / "big.npy", _with(arr, (2, 2, 2), 1e12))
+    with pytest.raises(InputError, match="beyond"):
+        read_input(tmp_path / "big.npy", fps=30, units="m")
+    csv = tmp_path / "inf.csv"
+    csv.write_text("time,RKnee_x,RKnee_y,RKnee_z\n0,0.1,0.2,0.3\n0.1,inf,0.2,0.3\n")
+    with pytest.raises(InputError, match="±inf"):
+        read_input(csv, units="m")
+    # a broken time column is rebuilt from the rate (the importers' convention), never passed on
+    np.savez(tmp_path / "t.npz", positions=arr, fps=30.0, timestamps=_with(np.arange(10) / 30, 4, np.nan))
+    s = read_input(tmp_path / "t.npz", units="m")
+    assert np.isfinite(s.timestamps).all() and (np.diff(s.timestamps) > 0).all()
+
+
+def _npz_bomb(path: Path, frames: int, key: str = "positions") -> Path:
+    """A small archive whose members inflate to `frames` x 25 x 3 float64 (zeros compress ~1000:1)."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        with zf.open(f"{key}.npy", "w", force_zip64=True) as member:
+            np.lib.format.write_array_header_1_0(member, {"descr": "<f8", "fortran_order": False, "shape": (frames, 25, 3)})
+            chunk = b"\0" * (1 << 20)
+            for _ in range(frames * 600 // len(chunk)):
+                member.write(chunk)
+    return path
+
+
+def test_npz_members_are_size_checked_before_decompressing(tmp_path, monkeypatch):
+    bomb = _npz_bomb(tmp_path / "bomb.npz", 600_000)  # ~360 MB inflated, well under 1 MB on disk
+    assert bomb.stat().st_size < 1_000_000
+    with pytest.raises(InputError, match="MiB egosim accepts"):
+        read_input(bomb, fps=30)
+    monkeypatch.setenv("EGOSIM_MAX_ARRAY_BYTES", str(1 << 20))  # the limit is configurable
+    small = tmp_path / "small.npz"
+    np.savez_compressed(small, positions=np.zeros((10_000, 25, 3)))
+    with pytest.raises(InputError, match="MiB egosim accepts"):
+        read_input(small, fps=30)
+    with pytest.raises(InputError, match="MiB egosim accepts"):
+        read_input(_canonical(tmp_path / "c.npz", frames=10_000))
+
+
+def test_the_cli_says_the_same_in_one_line(tmp_path):
+    import subprocess
+
+    from egosim.testing.services import egosim_command
+
+    path = _canonical(tmp_path / "back.npz", ts=_with(np.arange(12) / 30.0, 5, 0.0))
+    out = subprocess.run([*egosim_command(), "import", str(path), "-o", str(tmp_path / "o.npz")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "timestamps must increase strictly" in lines[0], out.stderr

@@ -359,6 +359,22 @@ def test_deleting_codings_and_sessions(server, fresh_session, pinned_pipeline, w
     assert not (server.settings.artifacts_dir / "codings" / sid).exists()
 
 
+def test_a_coding_deleted_while_its_job_is_created_is_a_409(server, fresh_session, monkeypatch):
+    """The coding is read, then deleted by another request before the job row commits: the foreign key refuses
+    the row, and the client hears why (it once was a 500). The race is pinned by handing create_job the id of
+    a coding that no longer exists."""
+    import egosim.api.routes.annotations as annotations
+
+    sid = fresh_session()
+    with server.client() as client:
+        coding = post_coding(client, sid, ("a.csv", CODING)).json()
+        assert client.delete(f"/api/v1/codings/{coding['id']}").status_code == 204
+        monkeypatch.setattr(annotations, "coding_for_job", lambda *args: coding["id"])
+        r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "stick"})
+        assert r.status_code == 409 and "deleted" in r.json()["detail"], r.text
+        assert client.get("/api/v1/jobs", params={"session_id": sid}).json()["count"] == 0
+
+
 def test_other_labs_see_nothing(server, fresh_session, pinned_pipeline, wait_job):
     sid = fresh_session()
     with server.client("a") as client:

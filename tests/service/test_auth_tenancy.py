@@ -18,18 +18,76 @@ CODING = b"limb,location,onset,offset,behaviour\nLH,5L,0.1,0.6,touch\nRH,13R,0.4
 
 
 def _fill(path: str, ids: dict[str, str]) -> str:
+    if path.startswith("/api/v1/analyses/"):  # an analysis's artifacts are its JSON and figures
+        ids = {**ids, "name": "analysis.json"}
     return path.format(**ids)
 
 
+#: a second cheap embodiment for the analysis (an analysis compares ≥ 2): the stick figure under another name
+TWIN_FILES = {
+    "egosim_twin_stick.py": 'from egosim.plugin import Manifest\nMANIFEST = Manifest(name="twin", version="0.1.0", '
+                            'runtime="egosim_twin_stick_runtime:Twin", modalities=("proprioception", "vestibular"), '
+                            'default_options={"bone_scale": 1.0, "pace": 0.0, "face_touch_m": 0.06, "hold_until": ""}, '
+                            'api_version=2)\n',
+    "egosim_twin_stick_runtime.py": "from egosim_example_stick.embodiment import StickFigure\n"
+                                    "from egosim_twin_stick import MANIFEST\n\n\nclass Twin(StickFigure):\n"
+                                    "    manifest = MANIFEST\n",
+    "egosim_twin_stick-0.1.0.dist-info/METADATA": "Metadata-Version: 2.1\nName: egosim-twin-stick\nVersion: 0.1.0\n",
+    "egosim_twin_stick-0.1.0.dist-info/entry_points.txt": "[egosim.embodiments]\ntwin = egosim_twin_stick:MANIFEST\n",
+}
+
+
 @pytest.fixture(scope="module")
-def lab_a_objects(embedded, session_file, stick_plugin, wait_job, upload_file):
+def twin(tmp_path_factory, stick_plugin):
+    import importlib
+    import sys
+
+    from egosim import registry
+
+    folder = tmp_path_factory.mktemp("twin-plugin")
+    for name, text in TWIN_FILES.items():
+        (folder / name).parent.mkdir(exist_ok=True)
+        (folder / name).write_text(text)
+    sys.path.insert(0, str(folder))
+    importlib.invalidate_caches()
+    registry.refresh()
+    yield "twin"
+    sys.path.remove(str(folder))
+    importlib.invalidate_caches()
+    registry.refresh()
+
+
+@pytest.fixture(scope="module")
+def embedded(tmp_path_factory, serve):
+    """The embedded default (as conftest's), with the failed-key limit out of the way: this module presents 40+
+    bad keys from one address on purpose, and asserts the 401 each gets (the 429 is tested in test_load.py)."""
+    from egosim.settings import Settings
+
+    settings = Settings(data_dir=tmp_path_factory.mktemp("egosim-data"), broker_url=None, database_url=None,
+                        max_upload_bytes=4 * 1024 * 1024, heartbeat_s=0.5, stale_after_s=3.0, workers=1,
+                        auth_fail_limit=10_000)
+    with serve(settings) as server:
+        yield server
+
+
+@pytest.fixture(scope="module")
+def lab_a_objects(embedded, session_file, stick_plugin, twin, wait_job, upload_file):
     with embedded.client("a") as client:
         sid = upload_file(client, session_file).json()["id"]
         coding = client.post(f"/api/v1/sessions/{sid}/codings", files=[("files", ("coding.csv", CODING, "text/csv"))])
         assert coding.status_code == 201, coding.text
         job = wait_job(client, client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin}).json()["id"])
+        batch = client.post("/api/v1/batches", json={"session_ids": [sid], "embodiments": [stick_plugin, twin]}).json()
+        for member in batch["jobs"]:
+            assert wait_job(client, member["id"])["status"] == "succeeded"
+        options = {"window_s": 0.25, "k_max": 3, "k_headline": 2, "permutations": 20}
+        r = client.post("/api/v1/analyses", json={"kind": "invariance", "batch_id": batch["id"], "options": options})
+        assert r.status_code == 202, r.text
+        analysis = wait_job(client, r.json()["id"])
     assert job["status"] == "succeeded" and job["coding_id"] == coding.json()["id"]
-    return {"session_id": sid, "job_id": job["id"], "name": "report.json", "coding_id": job["coding_id"]}
+    assert analysis["status"] == "succeeded", analysis
+    return {"session_id": sid, "job_id": job["id"], "name": "report.json", "coding_id": job["coding_id"],
+            "batch_id": batch["id"], "analysis_id": analysis["id"]}
 
 
 def test_every_route_is_covered():
@@ -83,6 +141,13 @@ def test_other_labs_data_is_not_listed(embedded, lab_a_objects):
         assert lab_a_objects["job_id"] not in [r["job_id"] for r in client.get("/api/v1/reports").json()["data"]]
         r = client.post("/api/v1/jobs", json={"session_id": lab_a_objects["session_id"], "embodiment": "stick"})
         assert r.status_code == 404  # a job on another lab's session
+        assert lab_a_objects["batch_id"] not in [b["id"] for b in client.get("/api/v1/batches").json()["data"]]
+        assert lab_a_objects["analysis_id"] not in [a["id"] for a in client.get("/api/v1/analyses").json()["data"]]
+        r = client.post("/api/v1/batches", json={"session_ids": [lab_a_objects["session_id"]], "embodiments": ["stick"]})
+        assert r.status_code == 404  # a batch of another lab's session
+        for body in ({"job_ids": [lab_a_objects["job_id"]]}, {"batch_id": lab_a_objects["batch_id"]}):
+            r = client.post("/api/v1/analyses", json={"kind": "invariance", **body})
+            assert r.status_code == 404, r.text  # an analysis of another lab's jobs or batch
 
 
 def test_same_file_in_two_labs_gives_two_sessions(embedded, session_file, upload_file, lab_a_objects):

@@ -105,15 +105,17 @@ def test_job_validation_and_cancel(embedded, session_file, stick_plugin, wait_jo
         assert r.status_code == 409 and "succeeded" in r.json()["detail"]
 
 
-def test_failed_job_has_a_reason(embedded, session_file, stick_plugin, wait_job, upload_file):
+def test_an_option_of_the_wrong_type_is_refused_at_submit(embedded, session_file, stick_plugin, wait_job, upload_file):
+    """(It once was accepted and failed the job with an internal error, #19.)"""
     with embedded.client() as client:
         sid = upload_file(client, session_file).json()["id"]
         r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "frames": {"start": 50, "stop": 55}})
         ok = wait_job(client, r.json()["id"])
         assert ok["status"] == "succeeded" and ok["report"]["frames"] == 5
+        before = client.get("/api/v1/jobs", params={"session_id": sid}).json()["count"]
         r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "options": {"bone_scale": "big"}})
-        job = wait_job(client, r.json()["id"])
-        assert job["status"] == "failed" and job["error"], job
+        assert r.status_code == 422 and "bone_scale" in r.json()["detail"], r.text
+        assert client.get("/api/v1/jobs", params={"session_id": sid}).json()["count"] == before  # no job row
 
 
 def test_delete_session_removes_jobs_and_artifacts(embedded, new_session_file, stick_plugin, wait_job, upload_file):

@@ -7,6 +7,7 @@ artifact list, file download) are checked against the schema too, not only the 4
 from __future__ import annotations
 
 import itertools
+import os
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,10 @@ schema = schemathesis.openapi.from_path(str(SPEC))
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_headers_conformance,
           response_schema_conformance]
 _turn = itertools.count()
+#: examples per operation and backend: a few in the suite, thousands of requests in bench/bench_schemathesis.py
+EXAMPLES = int(os.environ.get("EGOSIM_SCHEMATHESIS_EXAMPLES", "10"))
+#: where the bench learns how many requests were made (one line per request)
+COUNT_FILE = os.environ.get("EGOSIM_SCHEMATHESIS_COUNT_FILE")
 
 
 @pytest.fixture(scope="module")
@@ -50,10 +55,13 @@ def real_objects(request):
 
 @pytest.mark.parametrize("backend", ["embedded", "deployed"])  # SQLite + pool; PostgreSQL + Celery/Redis
 @schema.parametrize()
-@settings(max_examples=10, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 def test_api_never_fails_on_generated_requests(case, backend, request, real_objects, stick_plugin):
     server = request.getfixturevalue(backend)
     if case.path_parameters and case.method.upper() != "DELETE" and next(_turn) % 2 == 0:
         real = real_objects(backend, server)
         case.path_parameters = {k: real.get(k, v) for k, v in case.path_parameters.items()}
     case.call_and_validate(base_url=server.url, headers={"X-API-Key": server.keys["a"]}, checks=CHECKS)
+    if COUNT_FILE:
+        with open(COUNT_FILE, "a") as out:
+            out.write(f"{backend} {case.method.upper()} {case.path}\n")

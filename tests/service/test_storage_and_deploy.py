@@ -49,3 +49,38 @@ def test_compose_has_the_topology_with_health_checks():
     env = (ROOT / ".env.example").read_text()
     for setting in ("EGOSIM_MAX_UPLOAD_BYTES", "EGOSIM_STALE_AFTER_S", "POSTGRES_PASSWORD"):
         assert setting in env
+
+
+def test_links_in_a_job_folder_are_never_listed_nor_served(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "secret.txt").write_text("not yours")
+    storage = LocalStorage(tmp_path / "store")
+    job = "b" * 32
+    work = storage.job_workspace(job)
+    (work / "report.json").write_text("{}")
+    storage.commit_job(job, work)
+    folder = tmp_path / "store" / "jobs" / job
+    (folder / "hostname.txt").symlink_to("/etc/hostname")
+    (folder / "secret.txt").symlink_to(outside / "secret.txt")
+    (folder / "inside.json").symlink_to(folder / "report.json")  # even a link to a sibling is refused
+    (folder / "sub").symlink_to(outside, target_is_directory=True)
+    assert storage.list_artifacts(job) == [("report.json", 2)]
+    for name in ("hostname.txt", "secret.txt", "inside.json", "sub"):
+        assert not storage.artifact_path(job, name).exists(), name
+        with pytest.raises(OSError):
+            storage.open_artifact(job, name)
+    with storage.open_artifact(job, "report.json") as fh:
+        assert fh.read() == b"{}"
+    # a job folder that is itself a link (to a folder outside) lists and serves nothing
+    other = "c" * 32
+    (tmp_path / "store" / "jobs" / other).symlink_to(outside, target_is_directory=True)
+    assert storage.list_artifacts(other) == []
+    assert not storage.artifact_path(other, "secret.txt").exists()
+    # coding files: the same rule
+    coding = tmp_path / "incoming"
+    coding.mkdir()
+    (coding / "codes.csv").write_text("a,b\n")
+    key = storage.put_coding("d" * 32, "e" * 32, coding)
+    (tmp_path / "store" / key / "evil.csv").symlink_to(outside / "secret.txt")
+    assert [p.name for p in storage.coding_files(key)] == ["codes.csv"]

@@ -98,3 +98,80 @@ def test_anonymous_upload_is_refused_before_the_body_is_read(embedded):
             sock.sendall(head.encode() + _multipart_head(boundary))  # and nothing more: the server must not wait
             response = sock.recv(65536)
         assert b" 401 " in response.split(b"\r\n", 1)[0], response[:200]
+
+
+# -- validation at the door (issue #19) -------------------------------------------------------------------
+def _bad_canonical(path, field: str, value, index) -> None:
+    import numpy as np
+    from egosim.keypoints import BODY_25
+    from egosim.session import FORMAT_TAG, write_npz
+
+    rng = np.random.default_rng(4)
+    arrays = {"positions": rng.uniform(-0.3, 0.3, (20, 25, 3)), "confidence": np.ones((20, 25), np.float32),
+              "timestamps": np.arange(20) / 30.0}
+    arrays[field] = arrays[field].copy()
+    arrays[field][index] = value
+    write_npz(path, {"format": FORMAT_TAG, "fps": 30.0, "subject": {}, "provenance": {}, "notes": []},
+              names=np.array(BODY_25), **arrays)
+
+
+def test_uploads_with_bad_values_are_422_naming_the_field_and_the_file(embedded, tmp_path, upload_file):
+    cases = [("positions", float("inf"), (3, 4, 0), "±inf"), ("positions", 1e300, (3, 4, 0), "beyond"),
+             ("timestamps", float("nan"), 5, "timestamps must be finite"),
+             ("timestamps", 0.0, 5, "timestamps must increase strictly"),
+             ("confidence", float("inf"), (2, 2), "confidence")]
+    with embedded.client() as client:
+        for n, (field, value, index, match) in enumerate(cases):
+            path = tmp_path / f"walk-{n}.npz"
+            _bad_canonical(path, field, value, index)
+            r = upload_file(client, path)
+            assert r.status_code == 422, (field, r.text)
+            detail = r.json()["detail"]
+            assert match in detail and detail.startswith(f"walk-{n}.npz: "), detail
+            assert "upload.npz" not in detail and str(embedded.settings.data_dir) not in detail
+
+
+def test_npz_that_inflates_past_the_limit_is_refused(embedded, tmp_path, upload_file):
+    import zipfile
+
+    import numpy as np
+
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf, zf.open("positions.npy", "w", force_zip64=True) as m:
+        np.lib.format.write_array_header_1_0(m, {"descr": "<f8", "fortran_order": False, "shape": (600_000, 25, 3)})
+        for _ in range(343):
+            m.write(b"\0" * (1 << 20))
+    assert path.stat().st_size < LIMIT
+    with embedded.client() as client:
+        r = upload_file(client, path, fps=30)
+    assert r.status_code == 422 and "MiB egosim accepts" in r.json()["detail"], r.text
+
+
+def test_job_options_are_checked_at_submit(embedded, session_file, stick_plugin, upload_file):
+    bad = [
+        ({"bone_scale": "abc"}, "bone_scale must be a number"),
+        ({"bone_scale": True}, "bone_scale must be a number"),
+        ({"bone_scale": 1e30}, "bone_scale"),
+        ({"hold_until": 5}, "hold_until must be a string"),
+        ({"hold_until": "x" * 5000}, "hold_until is a string of 5000"),
+        ({"hold_until": ["a"]}, "hold_until"),
+        ({"nope": 1}, "unknown option"),
+    ]
+    with embedded.client() as client:
+        sid = upload_file(client, session_file).json()["id"]
+        for options, match in bad:
+            r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "options": options})
+            assert r.status_code == 422 and match in r.json()["detail"], (options, r.text)
+        for raw in ('{"bone_scale": NaN}', '{"bone_scale": Infinity}', '{"bone_scale": 1e400}'):
+            body = f'{{"session_id": "{sid}", "embodiment": "{stick_plugin}", "options": {raw}}}'
+            r = client.post("/api/v1/jobs", content=body, headers={"Content-Type": "application/json"})
+            assert r.status_code == 422 and "finite" in r.json()["detail"], (raw, r.text)
+        huge = json.dumps({"session_id": sid, "embodiment": stick_plugin, "options": {"hold_until": "y" * 2_000_000}})
+        r = client.post("/api/v1/jobs", content=huge, headers={"Content-Type": "application/json"})
+        assert r.status_code == 422 and len(r.text) < 2000, r.text[:300]
+        for frames in ({"stop": 10**30}, {"start": 10**12}, {"start": 2**31}):
+            r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "frames": frames})
+            assert r.status_code == 422, (frames, r.text)
+        ok = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin,
+                                               "options": {"bone_scale": 1, "pace": 0.0}, "frames": {"stop": 10**9}})
+        assert ok.status_code == 202, ok.text

@@ -22,6 +22,19 @@ def demo() -> Path:
     return DEMO
 
 
+@pytest.fixture(scope="session")
+def shared_data():
+    """shared_data("rel/path") -> that path under ../shared/data, or skip the test that needs it."""
+
+    def find(rel: str) -> Path:
+        p = SHARED / "data" / rel
+        if not p.exists():
+            pytest.skip(f"shared data {rel} not found under {SHARED / 'data'} (set EGOSIM_SHARED)")
+        return p
+
+    return find
+
+
 @pytest.fixture
 def rig() -> list[Camera]:
     return ring_rig()

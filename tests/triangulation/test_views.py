@@ -40,7 +40,9 @@ def test_reproduces_the_pose2sim_trc(demo, pose_folder):
         per_keypoint_mm[name] = 1000 * np.nanmedian(err)
     assert max(per_keypoint_mm.values()) < 10.0, per_keypoint_mm
     summary = report.summary()
-    assert set(summary) == {"frames", "cameras", "median_reprojection_px"} and summary["cameras"] == 4
+    assert {"frames", "cameras", "median_reprojection_px", "person", "people"} <= set(summary)
+    assert summary["cameras"] == 4 and summary["cameras_given"] == 4 and summary["person"] == 0
+    assert summary["people"][0]["cameras_used"] == [f"cam0{i}_json" for i in (1, 2, 3, 4)]
     assert 1.0 < summary["median_reprojection_px"] < 15.0
     assert report.per_frame_px.shape == (100,) and report.per_keypoint_px.shape == (100, 25)
     assert report.cameras_excluded.sum() > 0  # the demo has views that must be switched off

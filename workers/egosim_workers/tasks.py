@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import logging
-import threading
 
 from celery import Celery, Task
 from celery.signals import worker_ready, worker_shutdown
 from egosim.jobs.context import JobContext
-from egosim.jobs.recovery import recover_stale
+from egosim.jobs.recovery import Reconciler, reconcile
 from egosim.jobs.runner import TRANSIENT, run_job
 from egosim.settings import Settings
 
@@ -16,7 +15,7 @@ from egosim_workers.celery_app import RECOVER_TASK, RETARGET_TASK, make_celery
 
 log = logging.getLogger("egosim.worker")
 _context: JobContext | None = None
-_stop_recovery = threading.Event()
+_reconciler: Reconciler | None = None
 
 
 def context(app: Celery) -> JobContext:
@@ -35,29 +34,25 @@ def register(app: Celery) -> Celery:
         except TRANSIENT as exc:  # only faults worth retrying; job errors are recorded by run_job
             raise self.retry(exc=exc, countdown=min(2 ** self.request.retries, 30)) from exc
 
+    def send(job_id: str) -> None:
+        retarget.apply_async(args=[job_id])
+
     @app.task(name=RECOVER_TASK, shared=False)
     def recover() -> dict[str, list[str]]:
-        return recover_stale(context(app), requeue=lambda job_id: retarget.apply_async(args=[job_id]))
+        return reconcile(context(app), send)
 
     @worker_ready.connect(weak=False)
-    def start_recovery(**_: object) -> None:
-        # A worker that starts looks for jobs its dead predecessors left running, then keeps looking.
-        ctx = JobContext.from_settings(app.conf.egosim_settings, worker="recovery")
-
-        def loop() -> None:
-            while True:
-                try:
-                    recover_stale(ctx, requeue=lambda job_id: retarget.apply_async(args=[job_id]))
-                except Exception:  # noqa: BLE001 - recovery must keep running
-                    log.warning("job recovery pass failed", exc_info=True)
-                if _stop_recovery.wait(max(ctx.settings.stale_after_s / 2, 1.0)):
-                    return
-
-        threading.Thread(target=loop, name="egosim-recovery", daemon=True).start()
+    def start_reconciler(**_: object) -> None:
+        # A worker that starts looks for jobs its dead predecessors left running and for queued jobs whose message
+        # the broker lost (egosim.jobs.recovery), then keeps looking: a timer thread in the main worker process.
+        global _reconciler
+        _reconciler = Reconciler(JobContext.from_settings(app.conf.egosim_settings, worker="recovery"), send)
+        _reconciler.start()
 
     @worker_shutdown.connect(weak=False)
-    def stop_recovery(**_: object) -> None:
-        _stop_recovery.set()
+    def stop_reconciler(**_: object) -> None:
+        if _reconciler is not None:
+            _reconciler.stop(timeout=5)
 
     return app
 

@@ -5,14 +5,18 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
 
 from egosim import __version__
+from egosim.api.backpressure import Backpressure
+from egosim.api.docs import install_docs
 from egosim.api.errors import COMMON_RESPONSES, install_error_handlers
-from egosim.api.guard import ApiKeyGuard
+from egosim.api.guard import ApiKeyGuard, FailedKeyLimiter, KeyPolicy
+from egosim.api.headers import SecurityHeaders
 from egosim.api.limits import BodySizeLimit
-from egosim.api.routes import annotations, artifacts, health, jobs, plugins, reports, sessions
+from egosim.api.routes import analyses, annotations, artifacts, batches, health, jobs, plugins, reports, sessions
 from egosim.dashboard import mount_dashboard
 from egosim.db.migrate import ensure_schema
 from egosim.jobs.context import JobContext, default_worker_name
@@ -32,7 +36,9 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        ctx = JobContext.from_settings(settings, worker=f"{default_worker_name()}:api")
+        ctx = JobContext.from_settings(settings, worker=f"{default_worker_name()}:api",
+                                       pool_capacity=settings.resolved_db_pool_capacity)  # docs/reliability.md
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.resolved_api_threads
         ensure_schema(ctx.db.engine, auto_migrate=settings.auto_migrate)
         dispatcher = make_dispatcher(ctx)
         if run_jobs:
@@ -50,12 +56,20 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
         summary="Infant keypoint sessions retargeted onto humanoid embodiments and replayed into sensory streams",
         lifespan=lifespan,
         generate_unique_id_function=_operation_id,
+        docs_url=None, redoc_url=None,  # no CDN pages: /docs is served from local files (install_docs)
     )
+    install_docs(app)
     install_error_handlers(app)
     app.include_router(health.router)
-    for module in (sessions, jobs, artifacts, plugins, reports, annotations):
+    for module in (sessions, jobs, artifacts, plugins, reports, annotations, batches, analyses):
         app.include_router(module.router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
     mount_dashboard(app)  # static pages at /dashboard (and / redirecting there); not in the OpenAPI document
-    app.add_middleware(ApiKeyGuard)  # runs after the size check: a refused key never makes us read a body
+    # outermost last: KeyPolicy (400 query key / 429 failed keys, no DB) → Backpressure → BodySizeLimit → ApiKeyGuard
+    app.state.auth_limiter = limiter = FailedKeyLimiter(settings.auth_fail_limit, settings.auth_fail_window_s)
+    app.add_middleware(ApiKeyGuard, limiter=limiter)  # runs after the size check: a refused key never makes us read a body
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(Backpressure, max_in_flight=settings.api_max_in_flight,
+                       queue_timeout_s=settings.api_queue_timeout_s, max_queued=settings.api_max_queued)
+    app.add_middleware(KeyPolicy, limiter=limiter)
+    app.add_middleware(SecurityHeaders)  # outermost: nosniff, no-referrer, DENY, no-store on every answer
     return app

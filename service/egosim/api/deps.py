@@ -10,6 +10,7 @@ from fastapi.security import APIKeyHeader
 from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
+from egosim.api.guard import FailedKeyLimiter, client_address
 from egosim.db.keys import authenticate
 from egosim.db.models import Lab
 from egosim.jobs.context import JobContext
@@ -27,6 +28,9 @@ def get_dispatcher(request: Request) -> Dispatcher:
 
 
 def get_db(ctx: Annotated[JobContext, Depends(get_context)]) -> Iterator[Session]:
+    """The route's session. It connects at its first query (authentication does not use it), and its exit runs
+    in a thread of its own (FastAPI's exit limiter), so a request never holds a connection while waiting for a
+    thread token: the back-pressure bound keeps tokens free for every admitted request."""
     with ctx.db.session() as db:
         yield db
 
@@ -36,11 +40,18 @@ DispatcherDep = Annotated[Dispatcher, Depends(get_dispatcher)]
 DbDep = Annotated[Session, Depends(get_db)]
 
 
-def current_lab(db: DbDep, key: Annotated[str | None, Security(api_key_header)]) -> Lab:
-    lab = authenticate(db, key)
+def current_lab(request: Request, ctx: ContextDep, key: Annotated[str | None, Security(api_key_header)]) -> Lab:
+    """The caller's lab: a short read of the key in its own session (no write held in the request's
+    transaction; revocation is seen at once), failures and successes reported to the failed-key limiter."""
+    lab = authenticate(ctx.db, key)
+    limiter: FailedKeyLimiter | None = getattr(request.app.state, "auth_limiter", None)
     if lab is None:
+        if limiter is not None:
+            limiter.failed(client_address(request.scope), key)
         detail = "missing X-API-Key header" if not key else "invalid or revoked API key"
         raise HTTPException(status_code=401, detail=detail, headers={"WWW-Authenticate": "APIKey"})
+    if limiter is not None and key:
+        limiter.succeeded(key)
     return lab
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import re
+from collections.abc import Mapping
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
@@ -21,10 +23,30 @@ COMMON_RESPONSES: dict[int | str, dict] = {
 }
 
 
+#: an absolute POSIX path of two or more parts (not an API route, not inside a URL): only its last part is kept
+_ABSOLUTE_PATH = re.compile(r"(?<![\w.:/~-])/(?!api/)(?:[^\s'\"()\[\]:,;/]+/)+([^\s'\"()\[\]:,;/]*)")
+MAX_DETAIL = 2000
+
+
+def scrub_detail(message: str, names: Mapping[str, str] | None = None) -> str:
+    """An error detail fit for a client: `names` maps server paths (or names) to what the client knows them by
+    (e.g. the spooled upload -> its original file name); any other absolute path is cut to its last part; no
+    traceback, one line, bounded length."""
+    text = str(message)
+    for server, client in sorted((names or {}).items(), key=lambda kv: -len(kv[0])):
+        if server:
+            text = text.replace(server, client)
+    text = text.split("Traceback (most recent call last)")[0]
+    text = _ABSOLUTE_PATH.sub(lambda m: m.group(1), text)
+    text = " ".join(text.split())
+    text = text.encode("utf-8", "backslashreplace").decode("utf-8")  # undecodable bytes (surrogates) quoted
+    return text if len(text) <= MAX_DETAIL else text[: MAX_DETAIL - 3] + "..."
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(InputError)
     async def input_error(_: Request, exc: InputError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=exc.http_status)
+        return JSONResponse({"detail": scrub_detail(str(exc)) or "invalid input"}, status_code=exc.http_status)
 
     @app.exception_handler(Exception)
     async def internal_error(request: Request, exc: Exception) -> JSONResponse:

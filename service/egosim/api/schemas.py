@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_serializer
+from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_validator
 
 from egosim.plugin import MODALITIES
 
+#: the largest frame index a request may name (PostgreSQL INTEGER holds up to 2**31 - 1)
+MAX_FRAME_INDEX = 10**9
 Modality = Literal["proprioception", "touch", "vision", "vestibular"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 assert set(Modality.__args__) == set(MODALITIES)  # type: ignore[attr-defined]
@@ -56,8 +58,10 @@ class SessionList(BaseModel):
 class FrameRange(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    start: int | None = Field(None, ge=0)
-    stop: int | None = Field(None, ge=1)
+    # bounded well inside a 32-bit SQL INTEGER (the jobs table's frame_start/frame_stop); sessions hold
+    # at most egosim.session.MAX_FRAMES frames anyway
+    start: int | None = Field(None, ge=0, le=MAX_FRAME_INDEX)
+    stop: int | None = Field(None, ge=1, le=MAX_FRAME_INDEX)
 
 
 class JobCreate(BaseModel):
@@ -96,6 +100,17 @@ class JobOut(_Out):
     finished_at: datetime | None = None
     duration_s: float | None = None
     coding_id: str | None = Field(None, description="the coding the job was compared with, if any")
+    kind: Literal["retarget", "analysis"] = Field(
+        "retarget", description="analysis: an analysis job (GET /analyses/{id}); its session is its first input's"
+    )
+
+    @field_validator("error", "message")
+    @classmethod
+    def _no_server_paths(cls, value: str | None) -> str | None:
+        # a job's stored error may quote a server path (the server log keeps it); the wire shows file names only
+        from egosim.api.errors import scrub_detail
+
+        return None if value is None else scrub_detail(value)
 
 
 class JobList(BaseModel):
@@ -236,3 +251,110 @@ class ComparisonOut(BaseModel):
     coding_id: str | None = Field(None, description="the coding compared with (null if deleted since)")
     detected_id: str | None = Field(None, description="the job's detected annotation set")
     comparison: dict[str, Any] = Field(description="report.json → annotations.comparison")
+
+
+# -- batches and analyses (CONTRACT §9) -------------------------------------------------------------------
+def _scrubbed(value: str | None) -> str | None:
+    from egosim.api.errors import scrub_detail
+
+    return None if value is None else scrub_detail(value)
+
+
+class BatchCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    session_ids: list[Annotated[str, Field(max_length=64)]] = Field(min_length=1, max_length=500)
+    embodiments: list[Annotated[str, Field(max_length=100)]] = Field(min_length=1, max_length=20)
+    modalities: list[Modality] | None = Field(None, description="default: what each embodiment offers; given, every "
+                                                                "embodiment must offer them")
+    options: dict[str, Any] = Field(default_factory=dict, description="options for every embodiment of the batch")
+
+
+class BatchJobOut(_Out):
+    id: str
+    session_id: str
+    embodiment: str
+    status: JobStatus
+    progress: float = Field(ge=0, le=1)
+    message: str = ""
+    error: str | None = None
+    attempts: int
+
+    @field_validator("error", "message")
+    @classmethod
+    def _no_server_paths(cls, value: str | None) -> str | None:
+        return _scrubbed(value)
+
+
+class BatchOut(_Out):
+    id: str
+    status: JobStatus = Field(description="queued/running while a job is; then succeeded (all), cancelled (the batch "
+                                          "was cancelled and none failed) or failed (some did not succeed)")
+    progress: float = Field(ge=0, le=1, description="mean over the jobs (finished ones count 1)")
+    counts: dict[str, int] = Field(description="jobs per status")
+    jobs_total: int
+    session_ids: list[str]
+    embodiments: list[str]
+    modalities: list[str] | None = None
+    options: dict[str, Any] = Field(default_factory=dict)
+    created_at: datetime
+    cancelled_at: datetime | None = None
+    jobs: list[BatchJobOut]
+    resumed: bool = Field(False, description="POST: the same batch existed and was resumed")
+    requeued: int = Field(0, description="POST, retry: failed/cancelled jobs queued again (succeeded ones never are)")
+
+
+class BatchList(BaseModel):
+    data: list[BatchOut]
+    count: int
+
+
+class BatchSummary(BaseModel):
+    batch_id: str
+    columns: list[str]
+    rows: list[dict[str, Any]] = Field(description="one per job: the columns above (the report's top-level numbers, "
+                                                   "null until the job succeeded)")
+
+
+AnalysisKind = Literal["invariance"]
+
+
+class AnalysisCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    kind: AnalysisKind
+    job_ids: list[Annotated[str, Field(max_length=64)]] | None = Field(
+        None, max_length=500, description="succeeded retarget jobs of ≥ 2 embodiments (or batch_id)")
+    batch_id: str | None = Field(None, max_length=64, description="every succeeded job of a finished batch")
+    session_id: str | None = Field(None, max_length=64, description="with batch_id: the batch's jobs of this session "
+                                                                    "(needed when the batch has several sessions)")
+    options: dict[str, Any] = Field(default_factory=dict, description="the analysis's options (docs/analysis.md)")
+
+
+class AnalysisOut(_Out):
+    id: str
+    kind: AnalysisKind
+    status: JobStatus
+    progress: float = Field(ge=0, le=1)
+    message: str = ""
+    error: str | None = None
+    result: dict[str, Any] | None = Field(None, description="the analysis's numbers (analysis.json is an artifact)")
+    job_ids: list[str]
+    batch_id: str | None = None
+    embodiments: list[str]
+    options: dict[str, Any] = Field(default_factory=dict)
+    attempts: int
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    duration_s: float | None = None
+
+    @field_validator("error", "message")
+    @classmethod
+    def _no_server_paths(cls, value: str | None) -> str | None:
+        return _scrubbed(value)
+
+
+class AnalysisList(BaseModel):
+    data: list[AnalysisOut]
+    count: int

@@ -98,6 +98,9 @@ class Job(Base):
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    #: when the job's message was last handed to the broker (NULL: at created_at); a queued job whose message is
+    #: older than requeue_after_s is sent again by the reconciler (egosim.jobs.recovery.requeue_lost)
+    enqueued_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
@@ -108,6 +111,9 @@ class Job(Base):
     #: against the same one). No ON DELETE rule: SQLite does not reflect one on a column added later, so deleting
     #: a coding clears this first (api.routes.annotations). use_alter: annotation_sets.job_id points back here.
     coding_id: Mapped[str | None] = mapped_column(ForeignKey("annotation_sets.id", use_alter=True), nullable=True)
+    #: "retarget" (one session on one embodiment) or "analysis" (an analysis over other jobs: the `analyses` row
+    #: says which); both run through the same claim / heartbeat / attempt machinery (egosim.jobs.runner)
+    kind: Mapped[str] = mapped_column(String(16), default="retarget", server_default="retarget")
 
 
 class Report(Base):
@@ -225,3 +231,52 @@ class AnnotationEvent(Base):
     offset_s: Mapped[float] = mapped_column(Float)
     duration_s: Mapped[float] = mapped_column(Float)
     data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+JOB_KINDS = ("retarget", "analysis")
+
+
+class Batch(Base):
+    """A study: one retarget job per session × embodiment (`batch_jobs`). Its status is its jobs' statuses.
+
+    `batch_key` (sha256 of the sessions, embodiments, modalities and options) makes re-submitting the same batch
+    resume it instead of starting a copy."""
+
+    __tablename__ = "batches"
+    __table_args__ = (UniqueConstraint("lab_id", "batch_key", name="uq_batches_lab_key"),)
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    batch_key: Mapped[str] = mapped_column(String(64))
+    session_ids: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    embodiments: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    modalities: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    #: set by POST /batches/{id}/cancel, cleared by a retry
+    cancelled_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+
+
+class BatchJob(Base):
+    """A batch's member job (gone with the job, e.g. when its session is deleted)."""
+
+    __tablename__ = "batch_jobs"
+
+    batch_id: Mapped[str] = mapped_column(ForeignKey("batches.id", ondelete="CASCADE"), primary_key=True)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True, index=True)
+
+
+class Analysis(Base):
+    """What an analysis job (jobs.kind = "analysis") computes: its kind, the jobs it reads, its options."""
+
+    __tablename__ = "analyses"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    lab_id: Mapped[str] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(32))
+    #: the batch the inputs were taken from, if named that way
+    batch_id: Mapped[str | None] = mapped_column(ForeignKey("batches.id", ondelete="SET NULL"), nullable=True)
+    #: the ids of the succeeded retarget jobs it reads, in order
+    inputs: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

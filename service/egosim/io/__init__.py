@@ -28,7 +28,7 @@ from egosim.errors import InputError, UnsupportedFormatError
 from egosim.io.detect import FORMATS, detect_format
 from egosim.io.skeletons import finalize
 from egosim.keypoints import BODY_25
-from egosim.session import Session, Session2D, file_sha256, load_session, save_session
+from egosim.session import Session, Session2D, file_sha256, load_session, save_session, validate_session
 
 #: Options the readers understand (each reader ignores the ones that do not apply to it).
 OPTIONS = ("units", "up_axis", "marker_map", "skeleton", "subject", "person", "video", "dims")
@@ -107,7 +107,12 @@ def read_input(
             f"{p.name}: cannot be read as {fmt} ({type(exc).__name__}: {str(exc)[:120]}); "
             "check the file or pass --format"
         ) from exc
-    return _canonical(session, p, fmt, age_months)
+    try:
+        return _canonical(session, p, fmt, age_months)
+    except InputError as exc:
+        if p.name not in str(exc):
+            exc.args = (f"{p.name}: {exc}",)
+        raise
 
 
 def _accepted(reader: Callable, options: dict[str, Any]) -> dict[str, Any]:
@@ -133,6 +138,11 @@ def _canonical(session: Session | Session2D, path: Path, fmt: str, age_months: f
         for c in range(session.n_cameras):
             session.pixels[c], conf = finalize(session.pixels[c], session.confidence[c])
             session.confidence[c] = conf
+    conf = session.confidence
+    if (conf < 0).any() or (conf > 1).any():  # detector scores beyond [0, 1]: kept as weights, within range
+        session.notes = [*session.notes, f"confidence outside [0, 1] (from {float(conf.min()):g} to "
+                         f"{float(conf.max()):g}) clipped into it; negative values count as missing"]
+        session.confidence = np.clip(conf, 0, 1).astype(np.float32)
     prov = dict(session.provenance)
     prov.setdefault("path", str(path))
     prov.setdefault("format", fmt)
@@ -149,6 +159,7 @@ def _canonical(session: Session | Session2D, path: Path, fmt: str, age_months: f
         if not math.isfinite(age) or not 0 <= age <= 600:
             raise InputError(f"--age-months must be between 0 and 600, got {age_months!r}")
         session.subject.age_months = age
+    validate_session(session)  # the door every importer's session passes (CLI and API alike)
     return session
 
 

@@ -28,7 +28,7 @@ from egosim.io.markers import map_named_points
 from egosim.io.skeletons import BY_COUNT, get_skeleton, map_to_body25, skeleton_for_count
 from egosim.io.tracking import select_subject
 from egosim.io.units import guess_unit, unit_scale
-from egosim.session import MAX_FRAMES, Session, Session2D
+from egosim.session import Session, Session2D, check_npy_header, check_npz_members
 
 ARRAY_KEYS = ("positions", "keypoints", "poses", "joints", "points", "landmarks", "data", "kps", "keypoints_3d",
               "keypoints_2d", "joints3d", "joints_3d", "pose_3d", "pose")  # fmt: skip
@@ -38,20 +38,6 @@ TIME_KEYS = ("timestamps", "times", "time")
 NAME_KEYS = ("names", "keypoint_names", "joint_names", "bodyparts", "labels")
 
 
-def _check_npy_header(fh, available: int, what: str) -> None:
-    """Refuse arrays whose header promises more frames than egosim accepts or more bytes than the file has."""
-    try:
-        version = np.lib.format.read_magic(fh)
-        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, _, dtype = reader(fh)
-    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
-        raise InputError(f"{what}: damaged NumPy header ({str(exc)[:80]})") from exc
-    if shape and shape[0] > MAX_FRAMES:
-        raise InputError(f"{what}: {shape[0]} frames is more than the {MAX_FRAMES} egosim accepts; split the session")
-    if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > available:
-        raise InputError(f"{what}: the array header promises {shape} but the file is shorter; it is truncated")
-
-
 def _load(path) -> np.ndarray | np.lib.npyio.NpzFile:
     name = Path(path).name
     try:
@@ -59,19 +45,14 @@ def _load(path) -> np.ndarray | np.lib.npyio.NpzFile:
             magic = fh.read(6)
             fh.seek(0)
             if magic == b"\x93NUMPY":
-                _check_npy_header(fh, os.path.getsize(path), name)
-        if zipfile.is_zipfile(path):
-            with zipfile.ZipFile(path) as zf:
-                for info in zf.infolist():
-                    if info.filename.endswith(".npy"):
-                        with zf.open(info) as member:
-                            _check_npy_header(member, info.file_size, f"{name}:{info.filename}")
+                check_npy_header(fh, os.path.getsize(path), name)
+        check_npz_members(path, name)  # declared sizes, before anything is decompressed
     except (OSError, zipfile.BadZipFile, EOFError) as exc:
         raise InputError(f"{name}: not a readable NumPy file ({str(exc)[:100]})") from exc
     try:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputError(f"{Path(path).name}: not a readable NumPy file ({str(exc)[:100]})") from exc
+        raise InputError(f"{name}: not a readable NumPy file ({str(exc)[:100]})") from exc
 
 
 def read_npy(path: str | os.PathLike[str], fps: float | None = None, **options) -> Session | Session2D:

@@ -12,7 +12,7 @@ import zipfile
 
 import numpy as np
 
-from egosim.session import Session2D, Subject, read_npz, session_meta, write_npz
+from egosim.session import Session2D, Subject, read_npz, refuse_infinite, session_meta, write_npz
 
 FORMAT_TAG_2D = "egosim-session2d-v1"
 
@@ -39,6 +39,8 @@ def save_session2d(session: Session2D, path: str | os.PathLike[str]) -> None:
 
 def load_session2d(path: str | os.PathLike[str]) -> Session2D:
     def build(data, meta) -> Session2D:
+        refuse_infinite(data["pixels"], "pixel coordinates")
+        refuse_infinite(data["confidence"], "confidence values")
         return Session2D(
             pixels=data["pixels"],
             confidence=data["confidence"],

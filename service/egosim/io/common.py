@@ -11,7 +11,7 @@ import numpy as np
 from egosim.errors import InputError
 from egosim.io.units import parse_axis, to_z_up
 from egosim.keypoints import INDEX
-from egosim.session import MAX_FRAMES, Session, Session2D, Subject, file_sha256
+from egosim.session import MAX_FRAMES, Session, Session2D, Subject, file_sha256, refuse_infinite
 
 #: Text inputs larger than this are refused before reading (a guard against junk, not a format limit).
 MAX_TEXT_BYTES = 1 << 30
@@ -27,7 +27,7 @@ def read_text(path: str | os.PathLike[str]) -> str:
             raise InputError(f"{p.name}: {size} bytes is too large for a text keypoint file")
         data = p.read_bytes()
     except OSError as exc:
-        raise InputError(f"cannot read {p}: {exc.strerror or exc}") from exc
+        raise InputError(f"cannot read {p.name}: {exc.strerror or type(exc).__name__}") from exc
     if not data.strip():
         raise InputError(f"{p.name} is empty: nothing to import")
     if b"\x00" in data[:65536]:
@@ -157,6 +157,8 @@ def session3d(
     timestamps: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
 ) -> Session:
+    refuse_infinite(positions)
+    refuse_infinite(confidence, "confidence values")
     timestamps = None if timestamps is None else _clean_timestamps(timestamps, positions.shape[0], fps, notes)
     return Session(
         positions=positions,
@@ -185,6 +187,8 @@ def session2d(
     if pixels.ndim == 3:
         pixels, confidence = pixels[None], np.asarray(confidence)[None]
     check_frames(pixels.shape[1])
+    refuse_infinite(pixels, "pixel coordinates")
+    refuse_infinite(confidence, "confidence values")
     if not np.isfinite(pixels).any():
         raise InputError("every keypoint is missing (all NaN): the file holds no usable positions")
     return Session2D(

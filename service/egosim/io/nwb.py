@@ -20,7 +20,7 @@ from egosim.errors import InputError
 from egosim.io.common import check_frames, orient, resolve_fps, session2d, session3d
 from egosim.io.markers import map_named_points
 from egosim.io.units import guess_unit, unit_scale
-from egosim.session import Session, Session2D
+from egosim.session import Session, Session2D, max_array_bytes
 
 _INDIVIDUAL = re.compile(r"^ind\d+_")
 
@@ -40,12 +40,30 @@ def _pose_groups(h5) -> list:
     return found
 
 
+def _check_dataset(obj, part: str, key: str, total: list[float]) -> None:
+    """Before reading (and decompressing) a dataset: its declared shape must fit the frame limit, and all the
+    datasets read so far the size limit (`total` accumulates their float64 bytes)."""
+    if part not in obj or not hasattr(obj[part], "shape"):
+        return
+    shape = tuple(obj[part].shape or ())
+    if shape:
+        check_frames(shape[0], f"series {key} {part}")
+    total[0] += float(np.prod(shape, dtype=np.float64)) * 8  # read as float64
+    if total[0] > max_array_bytes():
+        raise InputError(
+            f"series {key} {part} {shape}: the pose series would take {total[0] / 2**20:.0f} MiB, more than the "
+            f"{max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
+        )
+
+
 def _series(group) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray | None, float | None, str]]:
-    out = []
+    out, total = [], [0.0]
     for key in sorted(group.keys()):
         obj = group[key]
         if _text(getattr(obj, "attrs", {}).get("neurodata_type", "")) != "PoseEstimationSeries":
             continue
+        for part in ("data", "confidence", "timestamps"):
+            _check_dataset(obj, part, key, total)
         data = np.asarray(obj["data"][()], dtype=np.float64)
         if data.ndim != 2 or data.shape[1] not in (2, 3):
             raise InputError(f"PoseEstimationSeries {key} has data shape {data.shape}, expected (frames, 2 or 3)")

@@ -10,7 +10,8 @@ BODY_25 points, so Neck and MidHip are derived as shoulder/hip midpoints.
 
 Several people per frame: detections are linked into person tracks and one is chosen by
 `egosim.io.tracking.select_subject` (default: the most-seen person; `person="largest"|"smallest"|N` to pick
-another); which one was chosen is written to the session's notes.
+another); which one was chosen is written to the session's notes. `read_openpose_people` keeps every person
+of every frame instead, for multi-camera association (`egosim.triangulation.association`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import json
 import os
 import re
 import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +111,9 @@ def _frame_numbers(files: list[Path]) -> list[int]:
     return [n - first for n in numbers]
 
 
-def _read_view(folder: Path, person: int | None, skeleton: str | None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def _read_people(folder: Path) -> np.ndarray:
+    """Every detection of one folder: (T, P, K, 3) x, y, confidence in OpenPose's per-frame slot order (not
+    identities), NaN / confidence 0 where a slot or keypoint is empty."""
     files = sorted(_json_files(folder), key=lambda f: _natural_key(f.name))
     frames = _frame_numbers(files)
     n_frames = max(frames) + 1
@@ -132,9 +136,16 @@ def _read_view(folder: Path, person: int | None, skeleton: str | None) -> tuple[
         raise InputError(f"{folder}: no person detected in any of its {len(files)} OpenPose files")
     n_people = max(len(frame) for frame in people)
     stacked = np.full((n_frames, n_people, n_kp, 3), np.nan)
+    stacked[..., 2] = 0.0
     for t, frame in enumerate(people):
         for i, kp in enumerate(frame):
             stacked[t, i] = kp
+    return stacked
+
+
+def _read_view(folder: Path, person: int | None, skeleton: str | None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    stacked = _read_people(folder)
+    n_people = stacked.shape[1]
     xy, conf, how = select_subject(
         stacked[..., :2], np.nan_to_num(stacked[..., 2]), "auto" if person is None else person
     )
@@ -143,6 +154,60 @@ def _read_view(folder: Path, person: int | None, skeleton: str | None) -> tuple[
     skel, skel_note = _skeleton(folder, track, skeleton)
     px, cf = map_to_body25(track[..., :2], track[..., 2], skel.names, skel.to_body25)
     return px, cf.astype(np.float32), track_notes + [skel_note]
+
+
+@dataclass
+class OpenPosePeople:
+    """Every person detection of one or more cameras, BODY_25 names, in per-frame slot order (not identities).
+    Shapes: C cameras, T frames, P slots (the most people any camera saw in one frame), 25 keypoints."""
+
+    pixels: np.ndarray  # (C, T, P, 25, 2), NaN = missing
+    confidence: np.ndarray  # (C, T, P, 25), 0 = missing
+    camera_names: tuple[str, ...]
+    fps: float
+    notes: list[str] = field(default_factory=list)
+    source_format: str = "openpose"
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.pixels.shape[1])
+
+
+def read_openpose_people(
+    path: str | os.PathLike[str], fps: float | None = None, skeleton: str | None = None
+) -> OpenPosePeople:
+    """Read an OpenPose JSON folder (one camera) or a folder of them, keeping every person of every frame (for
+    cross-view association, `egosim.triangulation.association`); the slots are OpenPose's order, not people."""
+    p = Path(path)
+    if not p.is_dir():
+        raise InputError(f"{p}: not a folder; pass a folder of OpenPose *_keypoints.json files")
+    folders = [p] if _json_files(p) else _camera_folders(p)
+    if not folders:
+        raise InputError(f"{p}: no OpenPose JSON files (*_keypoints.json) in this folder or its sub-folders")
+    views, notes = [], []
+    for folder in folders:
+        stacked = _read_people(folder)
+        t, n_people, n_kp, _ = stacked.shape
+        flat = stacked.reshape(t * n_people, n_kp, 3)
+        skel, skel_note = _skeleton(folder, flat, skeleton)
+        px, cf = map_to_body25(flat[..., :2], flat[..., 2], skel.names, skel.to_body25)
+        views.append((px.reshape(t, n_people, len(BODY_25), 2), cf.reshape(t, n_people, len(BODY_25))))
+        counts = np.isfinite(stacked[..., 0]).any(axis=-1).sum(axis=1)
+        notes += [skel_note, f"{folder.name}: {int(counts.sum())} person detections in {t} frames (up to "
+                  f"{int(counts.max())} per frame)"]  # fmt: skip
+    n_frames = max(v[0].shape[0] for v in views)
+    n_slots = max(v[0].shape[1] for v in views)
+    pixels = np.full((len(views), n_frames, n_slots, len(BODY_25), 2), np.nan)
+    conf = np.zeros((len(views), n_frames, n_slots, len(BODY_25)), dtype=np.float32)
+    for c, (px, cf) in enumerate(views):
+        pixels[c, : px.shape[0], : px.shape[1]] = px
+        conf[c, : cf.shape[0], : cf.shape[1]] = cf
+        if px.shape[0] < n_frames:
+            notes.append(f"{folders[c].name}: {px.shape[0]} frames, padded to {n_frames} with missing frames")
+    rate, fps_note = _frame_rate(fps, p)
+    if fps_note:
+        notes.append(fps_note)
+    return OpenPosePeople(pixels, conf, tuple(f.name for f in folders), rate, notes)
 
 
 def _read_frame(path: Path) -> list[np.ndarray]:

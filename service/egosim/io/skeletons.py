@@ -19,6 +19,7 @@ import numpy as np
 
 from egosim.errors import InputError
 from egosim.keypoints import BODY_25, INDEX
+from egosim.session import refuse_infinite
 
 Source = str | tuple[str, ...]
 
@@ -321,7 +322,10 @@ def map_to_body25(
 
 
 def finalize(positions: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Missing -> NaN with confidence 0, then derive Neck/MidHip as midpoints where they are missing."""
+    """Missing -> NaN with confidence 0, then derive Neck/MidHip as midpoints where they are missing. ±inf is
+    corrupt data, not "missing": refused here, the step every importer's keypoints pass through."""
+    refuse_infinite(positions, "coordinates")
+    refuse_infinite(confidence, "confidence values")
     positions = np.array(positions, dtype=np.float64, copy=True)
     confidence = np.nan_to_num(np.array(confidence, dtype=np.float64, copy=True), nan=0.0)
     missing = ~np.isfinite(positions).all(axis=-1) | (confidence <= 0)

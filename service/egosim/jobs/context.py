@@ -23,7 +23,8 @@ class JobContext:
     worker: str = field(default_factory=default_worker_name)
 
     @classmethod
-    def from_settings(cls, settings: Settings, worker: str | None = None) -> JobContext:
-        db = Database(settings.resolved_database_url)
+    def from_settings(cls, settings: Settings, worker: str | None = None, pool_capacity: int | None = None) -> JobContext:
+        """`pool_capacity`: the API's, sized from its in-flight bound (docs/reliability.md); else the default."""
+        db = Database(settings.resolved_database_url, pool_capacity)
         storage = LocalStorage(settings.artifacts_dir)
         return cls(settings, db, storage, worker or default_worker_name())

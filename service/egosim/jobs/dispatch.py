@@ -6,6 +6,7 @@ from typing import Protocol
 
 from egosim.jobs.context import JobContext
 from egosim.jobs.pool import InProcessPool
+from egosim.jobs.recovery import Reconciler
 
 
 class Dispatcher(Protocol):
@@ -49,9 +50,12 @@ class CeleryDispatcher:
 
         self.settings = ctx.settings
         self.app = make_celery(ctx.settings)
+        # Stale running jobs and queued jobs whose message may be lost (egosim.jobs.recovery), sent from here too:
+        # with every worker down or restarting, the API still re-sends what the broker lost.
+        self.reconciler = Reconciler(ctx, self.submit, name="egosim-api-reconciler")
 
     def start(self) -> None:
-        pass
+        self.reconciler.start()
 
     def submit(self, job_id: str) -> None:
         from egosim_workers.celery_app import RETARGET_TASK
@@ -61,7 +65,7 @@ class CeleryDispatcher:
                            retry_policy={"max_retries": 2, "interval_start": 0.2, "interval_step": 0.5, "interval_max": 1})
 
     def stop(self) -> None:
-        pass
+        self.reconciler.stop()
 
     def check(self) -> None:
         with self.app.connection_for_write() as conn:

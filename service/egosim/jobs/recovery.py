@@ -1,24 +1,37 @@
-"""Recovery of jobs whose worker died: a `running` job with an old heartbeat is re-queued or failed with a reason.
+"""Recovery of lost jobs, run by every API process (with a broker) and every worker, at start and periodically.
 
-Any number of processes may run this at once (API, every worker): each change is a conditional UPDATE, so a job
-is re-queued by exactly one of them.
+Two kinds of loss:
+
+- a `running` job whose worker died (no heartbeat for `stale_after_s`) is re-queued, or failed once its attempts
+  are used up (`recover_stale`);
+- a `queued` job whose broker message may be gone (a Redis restart without persistence, a message dropped
+  between the API and the broker) is sent again once its last message is older than `requeue_after_s`
+  (`requeue_lost`). `jobs.enqueued_at` records when the job was last handed to the broker.
+
+Any number of processes may run this at once: each change is a conditional UPDATE, so a job is re-queued (or
+re-sent) by exactly one of them per period; bumping `enqueued_at` is the re-send's lease. A duplicate message
+is harmless: `runner.claim` lets one run hold a job, and the attempt number fences off any other.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 from datetime import timedelta
 
-from sqlalchemy import or_, select, update
+from sqlalchemy import func, or_, select, update
+from sqlalchemy.exc import DBAPIError
 
 from egosim.db.models import Job, utcnow
 from egosim.jobs.context import JobContext
 
 log = logging.getLogger("egosim.jobs")
 
+Send = Callable[[str], None]
 
-def recover_stale(ctx: JobContext, requeue: Callable[[str], None] | None = None) -> dict[str, list[str]]:
+
+def recover_stale(ctx: JobContext, requeue: Send | None = None) -> dict[str, list[str]]:
     """Re-queue (or fail, once attempts are used up) every running job with no heartbeat for `stale_after_s`.
 
     `requeue(job_id)` hands re-queued jobs to the broker; the in-process pool needs none (it polls the table).
@@ -41,13 +54,86 @@ def recover_stale(ctx: JobContext, requeue: Callable[[str], None] | None = None)
                 bucket = failed
             else:
                 values = {"status": "queued", "message": f"re-queued: {reason}", "heartbeat_at": None}
+                if requeue is not None:
+                    values["enqueued_at"] = utcnow()
                 bucket = requeued
             if db.execute(update(Job).where(*owned).values(**values)).rowcount == 1:
                 bucket.append(job_id)
     for job_id in requeued:
         log.warning("job %s: worker lost, re-queued", job_id)
-        if requeue is not None:
-            requeue(job_id)
+    if requeue is not None:
+        _send_all(ctx, requeued, requeue)
     for job_id in failed:
         log.warning("job %s: worker lost too often, failed", job_id)
     return {"requeued": requeued, "failed": failed}
+
+
+def requeue_lost(ctx: JobContext, send: Send, limit: int = 1000) -> list[str]:
+    """Send again every queued job whose last message to the broker is older than `requeue_after_s`.
+
+    Returns the ids sent. Each job is leased first (a conditional UPDATE that moves `enqueued_at` to now), so of
+    several processes running this at once exactly one sends it; the others' UPDATE no longer matches.
+    """
+    cutoff = utcnow() - timedelta(seconds=ctx.settings.requeue_after_s)
+    due = (Job.status == "queued", Job.attempts < Job.max_attempts, func.coalesce(Job.enqueued_at, Job.created_at) < cutoff)
+    with ctx.db.session() as db:
+        ids = list(db.scalars(select(Job.id).where(*due).order_by(Job.created_at, Job.id).limit(limit)))
+    leased: list[str] = []
+    for job_id in ids:
+        with ctx.db.session() as db:
+            if db.execute(update(Job).where(Job.id == job_id, *due).values(enqueued_at=utcnow())).rowcount == 1:
+                leased.append(job_id)
+    sent = _send_all(ctx, leased, send)
+    if sent:
+        log.warning("re-sent %d queued job(s) whose broker message may have been lost: %s", len(sent), ", ".join(sent))
+    return sent
+
+
+def _send_all(ctx: JobContext, job_ids: list[str], send: Send) -> list[str]:
+    """Send each leased job; when the broker refuses one, give back the leases of it and the rest, so the next
+    pass (of any process) tries them again at once, and stop."""
+    for i, job_id in enumerate(job_ids):
+        try:
+            send(job_id)
+        except Exception as exc:  # noqa: BLE001 - the broker is down: the reconciler's next pass retries
+            log.warning("cannot send job %s to the broker (%s: %s); retrying on the next pass", job_id, type(exc).__name__, exc)
+            back = utcnow() - timedelta(seconds=ctx.settings.requeue_after_s + 1)
+            with ctx.db.session() as db:
+                db.execute(update(Job).where(Job.id.in_(job_ids[i:]), Job.status == "queued").values(enqueued_at=back))
+            return job_ids[:i]
+    return job_ids
+
+
+def reconcile(ctx: JobContext, send: Send) -> dict[str, list[str]]:
+    """One pass: stale running jobs re-queued (and sent), lost queued messages sent again."""
+    result = recover_stale(ctx, requeue=send)
+    result["resent"] = requeue_lost(ctx, send)
+    return result
+
+
+class Reconciler:
+    """`reconcile` in a daemon thread: once at start, then every `resolved_reconcile_every_s`."""
+
+    def __init__(self, ctx: JobContext, send: Send, name: str = "egosim-reconciler") -> None:
+        self.ctx, self.send = ctx, send
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=timeout)
+
+    def _loop(self) -> None:
+        while True:
+            try:
+                reconcile(self.ctx, self.send)
+            except DBAPIError as exc:  # the database briefly unreachable (a restart): one line, not a traceback
+                log.warning("job reconciliation pass failed (database: %s); retrying", str(exc.orig or exc).splitlines()[0])
+            except Exception:  # noqa: BLE001 - the reconciler must keep running
+                log.warning("job reconciliation pass failed; retrying", exc_info=True)
+            if self._stop.wait(self.ctx.settings.resolved_reconcile_every_s):
+                return

@@ -58,7 +58,7 @@ def describe_files(workspace: Path) -> list[dict[str, Any]]:
     return [
         {"name": p.name, "size": p.stat().st_size, "media_type": media_type(p.name), "sha256": _sha256(p)}
         for p in sorted(workspace.iterdir())
-        if p.is_file() and not p.name.startswith(".")  # the pipeline's own temporary files
+        if p.is_file() and not p.is_symlink() and not p.name.startswith(".")  # links: never served; dotfiles: temporary
     ]
 
 
@@ -126,6 +126,10 @@ def record_results(
         db.add(Annotation(job_id=job_id, lab_id=lab_id, **item))
     if isinstance(raw, dict):
         record_detected(db, job_id, lab_id, report, raw)
+    record_artifacts(db, job_id, files)
+
+
+def record_artifacts(db: Session, job_id: str, files: list[dict[str, Any]]) -> None:
     for f in files:
         db.add(Artifact(job_id=job_id, **f))
 

@@ -8,6 +8,7 @@ same transaction that marks the job succeeded.
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
 import threading
@@ -22,7 +23,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError
 from egosim.db.models import Job, SessionRecord, utcnow
 from egosim.errors import EgosimError, InputError
 from egosim.jobs.context import JobContext
-from egosim.jobs.results import coding_of, describe_files, record_results
+from egosim.jobs.results import coding_of, describe_files, record_artifacts, record_results
 
 log = logging.getLogger("egosim.jobs")
 
@@ -44,6 +45,21 @@ class TransientError(EgosimError):
 
 
 TRANSIENT = (OperationalError, TransientError, ConnectionError, TimeoutError)
+
+#: a write that failed for want of space: disk full, quota, or a file-size limit (RLIMIT_FSIZE)
+NO_SPACE = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
+def no_space(exc: BaseException) -> OSError | None:
+    """The out-of-space OSError behind `exc` (itself, or what it was raised from or while handling), if any."""
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        if isinstance(current, OSError) and current.errno in NO_SPACE:
+            return current
+        current = current.__cause__ or current.__context__
+    return None
 
 
 def claim(ctx: JobContext, job_id: str) -> int | None:
@@ -138,9 +154,10 @@ def run_job(ctx: JobContext, job_id: str, shutdown: threading.Event | None = Non
     if attempt is None:
         return "skipped"
     started = time.monotonic()
-    ctx.storage.discard_workspaces(job_id)  # left by earlier attempts that died: the claim fenced them off
-    workspace = ctx.storage.job_workspace(job_id)
+    workspace = None
     try:
+        ctx.storage.discard_workspaces(job_id)  # left by earlier attempts that died: the claim fenced them off
+        workspace = ctx.storage.job_workspace(job_id)
         with _Run(ctx, job_id, attempt, shutdown) as run:
             report = _execute(ctx, job_id, workspace, run)
             run.check()
@@ -162,13 +179,21 @@ def run_job(ctx: JobContext, job_id: str, shutdown: threading.Event | None = Non
     except Exception as exc:  # noqa: BLE001 - the job records every failure; it must never stay "running"
         if type(exc).__name__ == "SoftTimeLimitExceeded":
             error = f"time limit: ran past the soft time limit of {ctx.settings.job_soft_time_limit_s} s"
+        elif (full := no_space(exc)) is not None:
+            # The workspace (half-written files) is discarded below and nothing was published. The reason says
+            # what happened without the server's paths (those go to the log).
+            log.error("job %s: out of space while writing artifacts: %s", job_id, full)
+            code = errno.errorcode.get(full.errno or 0, "ENOSPC")
+            error = (f"no space left while writing artifacts ({code}: {full.strerror or 'no space left on device'}); "
+                     "nothing was published: free space on the artifact storage, then submit the job again")
         else:
             log.error("job %s failed:\n%s", job_id, traceback.format_exc())
             error = f"internal error: {type(exc).__name__}: {exc}"
         _finish(ctx, job_id, attempt, status="failed", error=error[:4000], duration_s=_duration(started))
         return "failed"
     finally:
-        ctx.storage.discard(workspace)  # a no-op after a successful commit (the folder was renamed)
+        if workspace is not None:
+            ctx.storage.discard(workspace)  # a no-op after a successful commit (the folder was renamed)
 
 
 def _release(ctx: JobContext, job_id: str, attempt: int, message: str, keep_attempt: bool = True) -> None:
@@ -181,7 +206,8 @@ def _release(ctx: JobContext, job_id: str, attempt: int, message: str, keep_atte
             if keep_attempt and job.attempts >= job.max_attempts:
                 job.status, job.error, job.finished_at = "failed", f"gave up after {job.attempts} attempts: {message}", utcnow()
             else:
-                job.status, job.message, job.heartbeat_at = "queued", message, None
+                # enqueued_at: the Celery task sends its retry message right after this (egosim_workers.tasks)
+                job.status, job.message, job.heartbeat_at, job.enqueued_at = "queued", message, None, utcnow()
                 if not keep_attempt:
                     job.attempts -= 1
     except DBAPIError:
@@ -193,6 +219,12 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
     from egosim.pipeline import run_retarget
     from egosim.session import load_session
 
+    with ctx.db.session() as db:
+        kind = db.scalar(select(Job.kind).where(Job.id == job_id))
+    if kind == "analysis":  # an analysis over other jobs' results (egosim.jobs.analysis)
+        from egosim.jobs.analysis import execute_analysis
+
+        return execute_analysis(ctx, job_id, workspace, run.progress)
     with ctx.db.session() as db:
         job = db.get(Job, job_id)
         record = db.get(SessionRecord, job.session_id) if job else None
@@ -243,7 +275,10 @@ def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[
         )
         if done.rowcount != 1:
             return "cancelled"
-        record_results(db, job_id, job.lab_id, report, files, workspace)
+        if job.kind == "analysis":  # no report rows: its result is the job's report and its files
+            record_artifacts(db, job_id, files)
+        else:
+            record_results(db, job_id, job.lab_id, report, files, workspace)
         # The rename happens while the job row is locked by the UPDATE above: if it fails, nothing is recorded.
         ctx.storage.commit_job(job_id, workspace)
     return "succeeded"

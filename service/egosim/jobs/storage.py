@@ -11,6 +11,7 @@ import abc
 import os
 import re
 import shutil
+import stat
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +27,31 @@ MEDIA_TYPES = {
     ".csv": "text/csv",
     ".txt": "text/plain",
     ".rrd": "application/octet-stream",
+    ".png": "image/png",
+    ".svg": "image/svg+xml",  # served as an attachment (FileResponse with a file name), never rendered inline
 }
+
+
+def _plain_dir(path: Path) -> bool:
+    """A real folder, not a link to one (never followed)."""
+    try:
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _plain_file(folder: Path, name: str) -> Path | None:
+    """`folder/name` when it is a regular file inside a real `folder`: no symlinks (checked with lstat, never
+    followed) and nothing resolving outside the folder; None otherwise."""
+    path = folder / name
+    try:
+        if not _plain_dir(folder) or not stat.S_ISREG(os.lstat(path).st_mode):
+            return None
+        if path.resolve(strict=True).parent != folder.resolve(strict=True):
+            return None
+    except (OSError, RuntimeError):
+        return None
+    return path
 
 
 def media_type(name: str) -> str:
@@ -156,7 +181,10 @@ class LocalStorage(Storage):
 
     def coding_files(self, key: str) -> list[Path]:
         folder = self._coding_dir(key)
-        return sorted(p for p in folder.iterdir() if p.is_file() and _SAFE_NAME.match(p.name)) if folder.is_dir() else []
+        if not _plain_dir(folder):
+            return []
+        found = (_plain_file(folder, p.name) for p in folder.iterdir() if _SAFE_NAME.match(p.name))
+        return sorted(p for p in found if p is not None)
 
     def delete_coding(self, key: str) -> None:
         shutil.rmtree(self._coding_dir(key), ignore_errors=True)
@@ -189,18 +217,31 @@ class LocalStorage(Storage):
             shutil.rmtree(path, ignore_errors=True)
 
     def _artifacts(self, job_id: str) -> Iterator[Path]:
+        """The job folder's regular files; symlinks (to files or folders) and odd names are never listed."""
         folder = self._job_dir(job_id)
-        if folder.is_dir():
-            yield from sorted(p for p in folder.iterdir() if p.is_file() and _SAFE_NAME.match(p.name))
+        if _plain_dir(self.root / "jobs") and _plain_dir(folder):
+            found = (_plain_file(folder, p.name) for p in folder.iterdir() if _SAFE_NAME.match(p.name))
+            yield from sorted(p for p in found if p is not None)
 
     def list_artifacts(self, job_id: str) -> list[tuple[str, int]]:
-        return [(p.name, p.stat().st_size) for p in self._artifacts(job_id)]
+        return [(p.name, os.lstat(p).st_size) for p in self._artifacts(job_id)]
 
     def artifact_path(self, job_id: str, name: str) -> Path:
-        return self._job_dir(job_id) / _check_name(name)
+        """The artifact's path when it is a regular file in the job's folder; for a symlink or anything resolving
+        outside, a path that does not exist (so it is answered as missing, never served)."""
+        folder = self._job_dir(job_id)
+        name = _check_name(name)
+        path = _plain_file(folder, name) if _plain_dir(self.root / "jobs") else None
+        return path if path is not None else self.root / "work" / f".refused-{uuid.uuid4().hex}" / name
 
     def open_artifact(self, job_id: str, name: str) -> BinaryIO:
-        return open(self.artifact_path(job_id, name), "rb")
+        """Open a committed artifact without following a symlink (O_NOFOLLOW on the file itself)."""
+        path = self.artifact_path(job_id, name)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise FileNotFoundError(f"artifact {name!r} is not a regular file")
+        return os.fdopen(fd, "rb")
 
     def delete_job(self, job_id: str) -> None:
         folder = self._job_dir(job_id)

@@ -38,6 +38,14 @@ class TriangulationReport:
     world_rotation: np.ndarray  # (3, 3) calibration world -> egosim z-up world
     settings: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    # several people (egosim.triangulation.people): who this is, who else was seen, what was left out and why
+    frame_cameras: list[list[str]] = field(default_factory=list)  # per frame, the cameras that made this person
+    person: int | None = None
+    people: list[dict[str, Any]] = field(default_factory=list)
+    choice: str | None = None
+    association: dict[str, Any] = field(default_factory=dict)
+    quality: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def frames(self) -> int:
@@ -45,7 +53,10 @@ class TriangulationReport:
 
     @property
     def cameras(self) -> int:
-        return len(self.camera_names)
+        """Cameras that contributed at least one point (all views given when per-frame use is unknown)."""
+        if not self.frame_cameras:
+            return len(self.camera_names)
+        return len({c for cams in self.frame_cameras for c in cams})
 
     @property
     def median_reprojection_px(self) -> float:
@@ -56,12 +67,19 @@ class TriangulationReport:
         return {n: _round(_nanmedian(self.per_keypoint_px[:, k])) for k, n in enumerate(self.keypoint_names)}
 
     def summary(self) -> dict[str, Any]:
-        """The one-line JSON `egosim triangulate` prints (CONTRACT §1)."""
-        return {
+        """The one-line JSON `egosim triangulate` prints (CONTRACT §1, §12): `cameras` = cameras actually used."""
+        out = {
             "frames": self.frames,
             "cameras": self.cameras,
+            "cameras_given": len(self.camera_names),
             "median_reprojection_px": _round(self.median_reprojection_px),
         }
+        if self.person is not None:
+            out |= {"person": self.person, "people": self.people,
+                    "discarded_views": self.association.get("discarded_views", 0)}  # fmt: skip
+        if self.warnings:
+            out["warnings"] = list(self.warnings)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Everything, JSON-ready (NaN -> null); per-frame and per-keypoint arrays as nested lists."""
@@ -80,6 +98,10 @@ class TriangulationReport:
             "per_frame_px": [_round(v) for v in self.per_frame_px],
             "per_keypoint_px": [[_round(v) for v in row] for row in self.per_keypoint_px],
             "cameras_used": self.cameras_used.tolist(),
+            "frame_cameras": self.frame_cameras,
+            "choice": self.choice,
+            "association": self.association,
+            "quality": self.quality,
             "notes": list(self.notes),
         }
 

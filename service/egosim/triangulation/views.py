@@ -2,22 +2,28 @@
 
 Views are matched to calibrated cameras by name (`cam01_json` matches a camera named `cam_01`, `cam01` or
 `1`: the names must share their letters-and-digits or their number), else by order when the counts agree.
-Outputs are metres, z up (see `axes.py` for the up-axis rule).
+Outputs are metres, z up (see `axes.py` for the up-axis rule). Every person detection of every view is kept and
+associated across cameras and frames (`association.py`); each person is triangulated from their own views
+(`people.py` chooses who is returned).
 """
 
 from __future__ import annotations
 
 import os
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from egosim.errors import InputError
-from egosim.session import Session, Session2D, file_sha256
+from egosim.keypoints import BODY_25
+from egosim.session import Session, Session2D, Subject, file_sha256
+from egosim.triangulation.association import ASSOCIATION_PX, associate
 from egosim.triangulation.axes import detect_up_axis, parse_axis, rotation_to_z_up
 from egosim.triangulation.camera_files import CameraSet, load_calibration
 from egosim.triangulation.dlt import triangulate_detailed
+from egosim.triangulation.people import People, Person, body_scale, person_report
 from egosim.triangulation.report import TriangulationReport, _nanmedian, _round
 
 
@@ -28,16 +34,53 @@ def triangulate_views(
     min_confidence: float = 0.3,
     max_reprojection_px: float = 15.0,
     up_axis: str | None = None,
+    person: str | int | None = None,
+    association_px: float = ASSOCIATION_PX,
 ) -> tuple[Session, TriangulationReport]:
-    """Triangulate 2D keypoint views (OpenPose JSON folders or any 2D input) with a calibration file."""
+    """Triangulate 2D keypoint views (OpenPose JSON folders or any 2D input) with a calibration file: the people in
+    view are associated across cameras and frames, and one is returned (`person`: auto, infant or N; see
+    `egosim.triangulation.people`; `triangulate_people` gives them all)."""
+    people = triangulate_people(calibration_path, view_paths, fps=fps, min_confidence=min_confidence,
+                                max_reprojection_px=max_reprojection_px, up_axis=up_axis,
+                                association_px=association_px)  # fmt: skip
+    if str(person).strip().lower() == "all":
+        raise InputError("person='all' gives several sessions; use triangulate_people(...) for them")
+    ids, how, warnings = people.choose(person)
+    return select_person(people, ids[0], how, warnings)
+
+
+def select_person(people: People, n: int, how: str, warnings: list[str]) -> tuple[Session, TriangulationReport]:
+    """Person n's session and report, with the choice, the others and the discarded views written into both."""
+    chosen = people.people[n]
+    report = person_report(people, chosen, warnings, how)
+    report.notes.append(f"person: {how}")
+    session = chosen.session
+    session.notes = list(report.notes)
+    session.provenance["triangulation"] = report.summary() | report.settings
+    session.provenance["person"] = n
+    return session, report
+
+
+def triangulate_people(
+    calibration_path: str | os.PathLike[str],
+    view_paths: list[str],
+    fps: float | None = None,
+    min_confidence: float = 0.3,
+    max_reprojection_px: float = 15.0,
+    up_axis: str | None = None,
+    association_px: float = ASSOCIATION_PX,
+) -> People:
+    """Every person in view, each triangulated from the camera views associated with them."""
     if not view_paths:
         raise InputError("no camera views given; pass one 2D keypoint folder per camera")
     if not (0.0 <= min_confidence < 1.0):
         raise InputError(f"min_confidence must be in [0, 1), got {min_confidence}")
     if not (max_reprojection_px > 0):
         raise InputError(f"max_reprojection_px must be positive, got {max_reprojection_px}")
+    if not (association_px > 0):
+        raise InputError(f"association_px must be positive, got {association_px}")
     calibration = load_calibration(calibration_path)
-    views = merge_views([read_view(p, fps) for p in view_paths])
+    views = merge_detections([read_view_people(p, fps) for p in view_paths])
     order, match_note = match_cameras(views.camera_names, calibration.names)
     cameras = calibration.subset(order)
     notes = list(views.notes) + list(calibration.notes) + [match_note]
@@ -47,34 +90,137 @@ def triangulate_views(
     rotation = rotation_to_z_up(up)
     cams = [c.transformed(rotation) for c in cameras.cameras]
 
-    result = triangulate_detailed(
-        views.pixels, views.confidence, cams, min_confidence=min_confidence, max_reprojection_px=max_reprojection_px
-    )
-    if not np.isfinite(result.points3d).any():
+    provenance = {
+        "calibration": str(calibration_path),
+        "calibration_sha256": file_sha256(calibration_path),
+        "views": [str(p) for p in view_paths],
+        "view_format": views.source_format,
+        "cameras": list(cameras.names),
+    }
+    return triangulate_detections(views, cams, min_confidence=min_confidence, max_reprojection_px=max_reprojection_px,
+                                  association_px=association_px, up=up, rotation=rotation, notes=notes,
+                                  provenance=provenance)  # fmt: skip
+
+
+def triangulate_detections(
+    views: Detections,
+    cams: list,
+    *,
+    min_confidence: float = 0.3,
+    max_reprojection_px: float = 15.0,
+    association_px: float = ASSOCIATION_PX,
+    up: str = "z",
+    rotation: np.ndarray | None = None,
+    notes: list[str] | None = None,
+    provenance: dict | None = None,
+) -> People:
+    """Every person of these detections (cameras already in egosim's z-up world): association, then each person
+    triangulated from their own views."""
+    notes = list(notes or [])
+    rotation = np.eye(3) if rotation is None else rotation
+    assoc = associate(views.pixels, views.confidence, cams, views.fps, min_confidence=min_confidence,
+                      association_px=association_px)  # fmt: skip
+    if assoc.n_people == 0:
         raise InputError(
             f"no keypoint was seen by 2 cameras with confidence >= {min_confidence} and reprojected within "
-            f"{max_reprojection_px} px; check that the views and the calibration belong together "
-            "(or lower --min-confidence / raise --max-reprojection-px)"
+            f"{association_px} px as one person; check that the views and the calibration belong together "
+            "(or lower --min-confidence)"
         )
-    report = _report(result, views, up, rotation, min_confidence, max_reprojection_px, notes)
-    session = Session(
-        positions=result.points3d,
-        confidence=result.confidence,
-        fps=views.fps,
-        names=views.names,
-        source_format="triangulated",
-        subject=views.subject,
-        provenance={
-            "calibration": str(calibration_path),
-            "calibration_sha256": file_sha256(calibration_path),
-            "views": [str(p) for p in view_paths],
-            "view_format": views.source_format,
-            "cameras": list(cameras.names),
-            "triangulation": report.summary() | report.settings,
-        },
-        notes=notes,
-    )
-    return session, report
+    counts = assoc.detections()
+    notes.append(f"{assoc.n_people} {'person' if assoc.n_people == 1 else 'people'} associated across "
+                 f"{len(cams)} cameras from {int(counts.sum())} detections")  # fmt: skip
+    people = []
+    c_idx, t_idx = np.meshgrid(np.arange(len(cams)), np.arange(views.n_frames), indexing="ij")
+    for n in range(assoc.n_people):
+        slots = assoc.assignment[n]
+        has = slots >= 0
+        pick = np.where(has, slots, 0)
+        pixels = np.where(has[..., None, None], views.pixels[c_idx, t_idx, pick], np.nan)
+        conf = np.where(has[..., None], views.confidence[c_idx, t_idx, pick], 0.0)
+        result = triangulate_detailed(pixels, conf, cams, min_confidence=min_confidence,
+                                      max_reprojection_px=max_reprojection_px)  # fmt: skip
+        report = _report(result, views.camera_names, BODY_25, up, rotation, min_confidence, max_reprojection_px,
+                         list(notes))  # fmt: skip
+        report.settings["association_px"] = association_px
+        frame_used = result.used.any(axis=-1)  # (C, T)
+        report.frame_cameras = [[views.camera_names[c] for c in np.flatnonzero(frame_used[:, t])]
+                                for t in range(views.n_frames)]  # fmt: skip
+        session = Session(
+            positions=result.points3d,
+            confidence=result.confidence,
+            fps=views.fps,
+            names=BODY_25,
+            source_format="triangulated",
+            subject=views.subject,
+            provenance=dict(provenance or {}),
+            notes=list(notes),
+        )
+        scale, bones = body_scale(session)
+        single = int((has & ~frame_used).sum())
+        people.append(Person(n, session, report, scale, bones, int(frame_used.sum()), single))
+    result_people = People(people, assoc, tuple(views.camera_names), notes)
+    infant, _ = result_people.infant()
+    if infant is not None:
+        people[infant].infant = True
+    return result_people
+
+
+@dataclass
+class Detections:
+    """Every person detection of every camera: (C, T, P, K, 2) pixels, (C, T, P, K) confidence (BODY_25)."""
+
+    pixels: np.ndarray
+    confidence: np.ndarray
+    camera_names: tuple[str, ...]
+    fps: float
+    source_format: str
+    notes: list[str] = field(default_factory=list)
+    subject: Subject = field(default_factory=Subject)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.pixels.shape[1])
+
+
+def read_view_people(path: str | os.PathLike[str], fps: float | None) -> Detections:
+    """One view path -> every person of every frame: OpenPose folders keep all people; any other 2D input
+    (`egosim.io.read_input`) gives one person per camera and frame."""
+    from egosim.io.openpose import is_openpose_folder, read_openpose_people
+
+    p = Path(path)
+    if p.exists() and is_openpose_folder(p):
+        d = read_openpose_people(p, fps=fps)
+        return Detections(d.pixels, d.confidence, d.camera_names, d.fps, d.source_format, list(d.notes))
+    s = read_view(p, fps)
+    if tuple(s.names) != tuple(BODY_25):
+        raise InputError(f"{p}: keypoints are not BODY_25; convert the view to the canonical names first")
+    return Detections(s.pixels[:, :, None], s.confidence[:, :, None], tuple(s.camera_names), s.fps,
+                      s.source_format, list(s.notes), s.subject)  # fmt: skip
+
+
+def merge_detections(views: list[Detections]) -> Detections:
+    """Stack views (each may hold several cameras); shorter views are padded with missing frames."""
+    if len(views) == 1:
+        return views[0]
+    n_frames = max(v.n_frames for v in views)
+    n_slots = max(v.pixels.shape[2] for v in views)
+    notes: list[str] = []
+    pixels, conf, names = [], [], []
+    for v in views:
+        pad_t, pad_p = n_frames - v.n_frames, n_slots - v.pixels.shape[2]
+        if pad_t:
+            notes.append(f"{', '.join(v.camera_names)}: {v.n_frames} frames, padded to {n_frames} with missing frames")
+        pixels.append(np.pad(v.pixels, ((0, 0), (0, pad_t), (0, pad_p), (0, 0), (0, 0)), constant_values=np.nan))
+        conf.append(np.pad(v.confidence, ((0, 0), (0, pad_t), (0, pad_p), (0, 0))))
+        names.extend(v.camera_names)
+        notes.extend(v.notes)
+    rates = sorted({round(v.fps, 6) for v in views})
+    if len(rates) > 1:
+        notes.append(
+            f"views disagree on the frame rate ({', '.join(map(str, rates))}); used {views[0].fps:g} (pass --fps)"
+        )
+    return Detections(np.concatenate(pixels), np.concatenate(conf), tuple(names), views[0].fps,
+                      views[0].source_format, list(dict.fromkeys(notes)), views[0].subject)  # fmt: skip
 
 
 def read_view(path: str | os.PathLike[str], fps: float | None) -> Session2D:
@@ -189,17 +335,17 @@ def resolve_up_axis(up_axis: str | None, cameras: CameraSet) -> tuple[str, str]:
     return detected, f"up axis {detected} detected from the cameras' image-up directions (agreement {agreement:.2f})"
 
 
-def _report(result, views: Session2D, up, rotation, min_confidence, max_px, notes) -> TriangulationReport:
+def _report(result, camera_names, names, up, rotation, min_confidence, max_px, notes) -> TriangulationReport:
     per_frame = np.array([_nanmean(row) for row in result.errors])
     per_camera = {
         name: _round(_nanmedian(np.where(result.used[c], result.camera_errors[c], np.nan)))
-        for c, name in enumerate(views.camera_names)
+        for c, name in enumerate(camera_names)
     }
     triangulated = np.isfinite(result.errors)
     excluded = (result.observed & ~result.used).sum(axis=0) * triangulated
     return TriangulationReport(
-        camera_names=tuple(views.camera_names),
-        keypoint_names=tuple(views.names),
+        camera_names=tuple(camera_names),
+        keypoint_names=tuple(names),
         per_keypoint_px=result.errors,
         per_frame_px=per_frame,
         cameras_used=result.used.sum(axis=0),

@@ -7,12 +7,13 @@ from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select, update
+from sqlalchemy.exc import IntegrityError
 
 from egosim import registry
 from egosim.api.deps import ContextDep, DbDep, DispatcherDep, EmbodimentQuery, LabDep, LimitQuery, OffsetQuery, page
 from egosim.api.routes.sessions import is_id, owned_session
 from egosim.api.schemas import AnnotationOut, JobCreate, JobCreated, JobList, JobOut, JobStatus, Problem
-from egosim.db.models import Annotation, Job, utcnow
+from egosim.db.models import Annotation, Job, SessionRecord, utcnow
 from egosim.errors import InputError
 
 log = logging.getLogger("egosim.api")
@@ -28,18 +29,16 @@ def owned_job(db: DbDep, lab_id: str, job_id: str) -> Job:
 
 
 def _validate(body: JobCreate) -> None:
+    from egosim.options import check_options  # light: standard library only
+
     info = registry.get(body.embodiment)  # InputError (422) naming the available embodiments
     assert info.manifest is not None
     offered = set(info.manifest.modalities)
     if body.modalities is not None and not set(body.modalities) <= offered:
         extra = sorted(set(body.modalities) - offered)
         raise InputError(f"embodiment {body.embodiment!r} has no {', '.join(extra)}; it offers {sorted(offered) or 'none'}")
-    unknown = set(body.options) - set(info.manifest.default_options)
-    if unknown:
-        raise InputError(
-            f"unknown option(s) {sorted(unknown)} for embodiment {body.embodiment!r}; "
-            f"known: {sorted(info.manifest.default_options) or 'none'}"
-        )
+    # names, types (the defaults are the schema), finite bounded numbers, bounded strings and total size
+    check_options(body.options, info.manifest.default_options, body.embodiment)
     frames = body.frames
     if frames and frames.start is not None and frames.stop is not None and frames.stop <= frames.start:
         raise InputError("frames.stop must be greater than frames.start")
@@ -49,31 +48,57 @@ def _validate(body: JobCreate) -> None:
     "",
     status_code=202,
     response_model=JobCreated,
-    responses={**_ERRORS, 422: {"model": Problem, "description": "unknown embodiment, modality or option"},
+    responses={**_ERRORS, 409: {"model": Problem, "description": "the session or coding was deleted meanwhile"},
+               422: {"model": Problem, "description": "unknown embodiment, modality or option"},
                503: {"model": Problem, "description": "the job queue is unreachable"}},
 )
 def create_job(lab: LabDep, db: DbDep, ctx: ContextDep, dispatcher: DispatcherDep, body: JobCreate) -> JobCreated:
     session = owned_session(db, lab.id, body.session_id)
+    job = build_job(db, ctx, lab.id, session, body)
+    db.add(job)
+    try:
+        db.commit()  # the row exists before any worker can see the message
+    except IntegrityError as exc:  # the session or its coding was deleted since they were read above
+        db.rollback()
+        raise HTTPException(status_code=409, detail="the session or its coding was deleted while the job was being "
+                                                    "created; upload it again or name another coding") from exc
+    return submit_new_job(db, dispatcher, job)
+
+
+def build_job(db: DbDep, ctx: ContextDep, lab_id: str, session: SessionRecord, body: JobCreate) -> Job:
+    """A validated retarget job row for `body` on `session` (an owned session), not yet added: POST /jobs and
+    the batches' fan-out (api.routes.batches) make jobs the same way."""
     _validate(body)
     if body.frames and body.frames.start is not None and body.frames.start >= session.frames:
         raise InputError(f"frames.start {body.frames.start} is past the session's {session.frames} frames")
     from egosim.api.routes.annotations import coding_for_job  # that module builds on this one
 
-    job = Job(
-        lab_id=lab.id, session_id=session.id, embodiment=body.embodiment, modalities=body.modalities, options=body.options,
+    return Job(
+        lab_id=lab_id, session_id=session.id, embodiment=body.embodiment, modalities=body.modalities, options=body.options,
         frame_start=body.frames.start if body.frames else None, frame_stop=body.frames.stop if body.frames else None,
         max_attempts=ctx.settings.job_max_attempts, message="queued",
-        coding_id=coding_for_job(db, lab.id, session, body.coding_id),
+        coding_id=coding_for_job(db, lab_id, session, body.coding_id),
     )
-    db.add(job)
-    db.commit()  # the row exists before any worker can see the message
+
+
+def submit_new_job(db: DbDep, dispatcher: DispatcherDep, job: Job) -> JobCreated:
+    """Hand a just-committed job to the queue; when the broker refuses it, remove the row and answer 503 (unless a
+    worker already took it). Used by POST /jobs and POST /analyses."""
     try:
         dispatcher.submit(job.id)
-    except Exception as exc:  # noqa: BLE001 - the broker is down: say so, and do not leave a phantom queued job
-        log.error("cannot dispatch job %s: %s", job.id, exc)
-        db.execute(update(Job).where(Job.id == job.id).values(status="failed", error=f"could not queue the job: {exc}", finished_at=utcnow()))
+    except Exception as exc:  # noqa: BLE001 - the broker is down: say so, and leave no job behind
+        # The client gets no id, so the row goes (docs/reliability.md, "Lost jobs and faults"): a 503 means nothing
+        # was created and the same request can simply be sent again, never a second copy of a job running unseen.
+        # Conditional: if a worker already took the job, the message did reach the broker and the job stands.
+        gone = db.execute(Job.__table__.delete().where(Job.id == job.id, Job.status == "queued", Job.attempts == 0)).rowcount
         db.commit()
-        raise HTTPException(status_code=503, detail="the job queue (broker) is unreachable; try again later") from exc
+        if gone == 1:
+            log.error("cannot dispatch job %s (%s); not created", job.id, exc)
+            raise HTTPException(status_code=503, detail="the job queue (broker) is unreachable; no job was created, "
+                                                        "try again later") from exc
+        log.warning("dispatch of job %s reported %s, but a worker already took it", job.id, exc)
+        db.refresh(job)
+        return JobCreated(id=job.id, status=job.status)
     return JobCreated(id=job.id, status="queued")
 
 

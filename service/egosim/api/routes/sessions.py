@@ -46,26 +46,49 @@ def _safe_suffix(filename: str | None) -> str:
     return suffix if _SUFFIX.match(suffix) else ""
 
 
-def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: float | None) -> Any:
+def client_name(filename: str | None) -> str:
+    """The client's own name for its file, for error messages only (never a path here): the last part, printable,
+    at most 100 characters."""
+    base = re.split(r"[/\\]", filename or "")[-1]
+    base = "".join(ch for ch in base if ch.isprintable()).strip()[:100]
+    return base or "the uploaded file"
+
+
+def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = "") -> Any:
+    """Import the spooled upload; every error names the client's file, never the server path it was spooled to."""
+    from egosim.api.errors import scrub_detail
+
+    name = name or "the uploaded file"
+    known = {str(path): name, str(path.resolve()): name, str(path.parent.resolve()): "", str(path.parent): ""}
+    # the spooled file's own name ("upload.npz"; bare "upload" only where it starts a message)
+    known.update({path.name: name} if path.suffix else {f"{path.name}:": f"{name}:"})
+    try:
+        return _read_any(path, fmt, fps, age_months)
+    except InputError as exc:
+        exc.args = (scrub_detail(str(exc), known) or "the file cannot be read",)
+        raise
+    except Exception as exc:  # noqa: BLE001 - a file that trips an importer is still the client's bad file
+        log.warning("importer failed on an upload", exc_info=True)
+        reason = scrub_detail(f"{type(exc).__name__}: {str(exc)[:200]}", known)
+        raise InputError(f"{name}: cannot read this file ({reason}); check its format or pass format=", http_status=422) from exc
+
+
+def _read_any(path: Path, fmt: str | None, fps: float | None, age_months: float | None) -> Any:
     try:
         from egosim.io import read_input
     except ImportError:
         read_input = None
     if read_input is None:  # the importers are not installed yet: canonical session files only
-        from egosim.session import is_canonical_file, load_session
+        from egosim.session import is_canonical_file, load_session, validate_session
 
         if fmt not in (None, "egosim") or not is_canonical_file(path):
             from egosim.errors import UnsupportedFormatError
 
             raise UnsupportedFormatError("only canonical egosim session files (.npz) can be imported here") from None
-        return load_session(path)
-    try:
-        return read_input(path, format=fmt, fps=fps, age_months=age_months)
-    except InputError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - a file that trips an importer is still the client's bad file
-        log.warning("importer failed on an upload", exc_info=True)
-        raise InputError(f"cannot read this file ({type(exc).__name__}: {exc}); check its format or pass format=", http_status=422) from exc
+        session = load_session(path)
+        validate_session(session)
+        return session
+    return read_input(path, format=fmt, fps=fps, age_months=age_months)
 
 
 def _spool(upload: UploadFile, folder: Path) -> tuple[Path, str, int]:
@@ -82,10 +105,12 @@ def _spool(upload: UploadFile, folder: Path) -> tuple[Path, str, int]:
     return target, digest.hexdigest(), size
 
 
-def _import(ctx: JobContext, source: Path, fmt: str | None, fps: float | None, age_months: float | None) -> tuple[Path, Any]:
+def _import(
+    ctx: JobContext, source: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = ""
+) -> tuple[Path, Any]:
     from egosim.session import Session, save_session
 
-    session = _read_input(source, fmt, fps, age_months)
+    session = _read_input(source, fmt, fps, age_months, name)
     if not isinstance(session, Session):
         raise InputError(
             "this is a 2D keypoint session; triangulate it first (egosim triangulate) and upload the 3D session",
@@ -125,7 +150,7 @@ def upload_session(
         existing = db.scalar(select(SessionRecord).where(SessionRecord.lab_id == lab.id, SessionRecord.upload_key == upload_key))
         if existing is not None:
             return SessionCreated.model_validate(existing).model_copy(update={"duplicate": True})
-        canonical, session = _import(ctx, source, format, fps, age_months)
+        canonical, session = _import(ctx, source, format, fps, age_months, client_name(file.filename))
         summary = session.summary()
         session_id = new_id()
         record = SessionRecord(
