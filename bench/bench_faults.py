@@ -33,19 +33,20 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import httpx
+from egosim.testing.services import ServiceUnavailable, postgres_schema
 
 POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 FINISHED = ("succeeded", "failed", "cancelled")
 ARTIFACTS = ["report.json", "streams.mcap"]
 
 
-class Unavailable(Exception):
-    """Something a scenario needs is not on this machine (the test skips, the benchmark says so)."""
+#: something a scenario needs is not on this machine (the test skips, the benchmark says so)
+Unavailable = ServiceUnavailable
 
 
 # -- services of its own ----------------------------------------------------------------------------------
@@ -139,28 +140,6 @@ class OwnPostgres:
         with contextlib.suppress(Exception):
             self.stop("immediate")
         shutil.rmtree(self.root, ignore_errors=True)
-
-
-@contextlib.contextmanager
-def fresh_schema(base_url: str = POSTGRES_URL) -> Iterator[str]:
-    """A schema of its own in an existing PostgreSQL database (dropped afterwards), as an SQLAlchemy URL."""
-    import sqlalchemy as sa
-
-    try:
-        engine = sa.create_engine(base_url, connect_args={"connect_timeout": 3})
-        with engine.connect() as conn:
-            conn.execute(sa.text("SELECT 1"))
-    except Exception as exc:  # noqa: BLE001
-        raise Unavailable(f"PostgreSQL not reachable at {base_url} ({type(exc).__name__})") from exc
-    schema = f"egosim_faults_{uuid.uuid4().hex[:12]}"
-    with engine.begin() as conn:
-        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
-    try:
-        yield f"{base_url}{'&' if '?' in base_url else '?'}options=-csearch_path%3D{schema}"
-    finally:
-        with engine.begin() as conn:
-            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
-        engine.dispose()
 
 
 # -- the topology: the API in this process, `egosim worker` processes ------------------------------------
@@ -437,10 +416,10 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory(prefix="egosim-faults-") as tmp:
                 try:
                     if name == "redis":
-                        with fresh_schema() as url:
+                        with postgres_schema(POSTGRES_URL, "egosim_faults") as url:
                             rows.append(redis_restart(Path(tmp), url, jobs=args.jobs, timeout=180))
                     elif name == "disk":
-                        with fresh_schema() as url:
+                        with postgres_schema(POSTGRES_URL, "egosim_faults") as url:
                             rows.append(disk_full(Path(tmp), url, jobs=args.disk_jobs, timeout=180))
                     elif name == "postgres":
                         rows.append(postgres_restart(Path(tmp), jobs=args.pg_jobs, timeout=180))

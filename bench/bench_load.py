@@ -33,6 +33,7 @@ from collections import Counter
 from pathlib import Path
 
 import httpx
+from egosim.testing.services import postgres_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
@@ -51,23 +52,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@contextlib.contextmanager
-def postgres_schema():
-    import sqlalchemy as sa
-
-    engine = sa.create_engine(POSTGRES_URL, connect_args={"connect_timeout": 3})
-    schema = f"egosim_bench_{uuid.uuid4().hex[:10]}"
-    with engine.begin() as conn:
-        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
-    sep = "&" if "?" in POSTGRES_URL else "?"
-    try:
-        yield f"{POSTGRES_URL}{sep}options=-csearch_path%3D{schema}"
-    finally:
-        with engine.begin() as conn:
-            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
-        engine.dispose()
 
 
 @contextlib.contextmanager
@@ -203,7 +187,7 @@ def run_backend(name: str, args: argparse.Namespace, workdir: Path, session_path
         env["EGOSIM_API_MAX_IN_FLIGHT"] = str(args.max_in_flight)
     with contextlib.ExitStack() as stack:
         if name == "postgres":
-            env["EGOSIM_DATABASE_URL"] = stack.enter_context(postgres_schema())
+            env["EGOSIM_DATABASE_URL"] = stack.enter_context(postgres_schema(POSTGRES_URL, "egosim_bench"))
         database_url = env.get("EGOSIM_DATABASE_URL") or f"sqlite:///{(data_dir / 'egosim.sqlite3').resolve()}"
         url = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
         key = make_key(database_url)

@@ -205,9 +205,9 @@ def run_batch(
 def cmd_batch(args) -> int:  # noqa: ANN001 - an argparse.Namespace
     """`egosim batch`: the JSON line last on stdout; exit 0 when the batch ran (failed jobs are rows of the
     summary, with their reason), 2 when it could not start (no such folder, unknown embodiment or option)."""
-    from egosim.cli import _parse_options, _print_json, _progress_printer
+    from egosim.cli import parse_option_pairs, print_json, progress_printer
 
-    bar = _progress_printer(sys.stderr.isatty() and not args.json)
+    bar = progress_printer(sys.stderr.isatty() and not args.json)
     quiet_lines = sys.stderr.isatty() and not args.json  # the bar shows progress; else one line per job
 
     def on_job(i: int, n: int, result: BatchJobResult) -> None:
@@ -217,10 +217,10 @@ def cmd_batch(args) -> int:  # noqa: ANN001 - an argparse.Namespace
 
     modalities = [m.strip() for m in args.modalities.split(",") if m.strip()] if args.modalities else None
     result = run_batch(
-        args.input_dir, args.embodiments.split(","), args.out, modalities=modalities, options=_parse_options(args.option),
+        args.input_dir, args.embodiments.split(","), args.out, modalities=modalities, options=parse_option_pairs(args.option),
         fps=args.fps, age_months=args.age_months, progress=bar, on_job=on_job,
     )
-    _print_json(result)
+    print_json(result)
     return 0
 
 

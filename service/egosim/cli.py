@@ -25,7 +25,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"egosim: {message} (see `{self.prog} --help`)\n")
 
 
-def _progress_printer(enabled: bool):
+def progress_printer(enabled: bool):
     """A progress callback that draws one updating line on a TTY's stderr."""
     if not enabled:
         return lambda fraction, message="": None
@@ -41,11 +41,11 @@ def _progress_printer(enabled: bool):
     return show
 
 
-def _print_json(data: Any) -> None:
+def print_json(data: Any) -> None:
     print(json.dumps(data, separators=(", ", ": "), allow_nan=False))
 
 
-def _parse_options(pairs: Sequence[str] | None) -> dict[str, Any]:
+def parse_option_pairs(pairs: Sequence[str] | None) -> dict[str, Any]:
     options: dict[str, Any] = {}
     for pair in pairs or []:
         key, sep, raw = pair.partition("=")
@@ -77,7 +77,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
     session = _read(args)
     write_output(session, args.output)
-    _print_json(session.summary())
+    print_json(session.summary())
     return 0
 
 
@@ -120,7 +120,7 @@ def cmd_triangulate(args: argparse.Namespace) -> int:
                 shown.add(line)
                 print(f"egosim: warning: {' '.join(line.split())}", file=sys.stderr)
     summary = combined_summary(people, ids) | {"outputs": outputs} if everyone else reports[0].summary()
-    _print_json(summary)
+    print_json(summary)
     return 0
 
 
@@ -138,14 +138,14 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         args.out,
         modalities=modalities,
         frames=parse_frames(args.frames),
-        options=_parse_options(args.option),
+        options=parse_option_pairs(args.option),
         age_months=args.age_months,
         cleaning=CleaningOptions(cutoff_hz=args.cutoff_hz),
-        progress=_progress_printer(sys.stderr.isatty() and not args.json),
+        progress=progress_printer(sys.stderr.isatty() and not args.json),
         import_seconds=import_seconds,
         coding=_read_coding(args.coding, args.coding_fps, session.timestamps) if args.coding else None,
     )
-    _print_json(top_level(report))
+    print_json(top_level(report))
     return 0
 
 
@@ -174,7 +174,7 @@ def cmd_annotate(args: argparse.Namespace) -> int:
     result_dir = Path(args.result_dir)
     coding = _read_coding(args.coding, args.fps)  # annotate_result checks it against the job's length
     result = annotate_result(result_dir, coding, Path(args.out), min_duration_s=args.min_duration_ms / 1000.0)
-    _print_json(summary_line(result))
+    print_json(summary_line(result))
     return 0
 
 
@@ -184,7 +184,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     session = _read(args)
     cleaned, _ = clean(session)
-    _print_json(calibrate(cleaned, args.age_months).to_dict())
+    print_json(calibrate(cleaned, args.age_months).to_dict())
     return 0
 
 
@@ -198,7 +198,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
         plugins = registry.discover()
     rows = [p.to_dict() for p in plugins]
     if args.json:
-        _print_json(rows)
+        print_json(rows)
         return 0
     print(f"{'name':<12} {'version':<10} {'status':<9} {'modalities':<42} error")
     for r in rows:
@@ -209,7 +209,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def cmd_coding_import(args: argparse.Namespace) -> int:
     from egosim.coding import import_files
 
-    _print_json(import_files(args.files, output=args.output, fps=args.fps, format=args.format, template=args.template,
+    print_json(import_files(args.files, output=args.output, fps=args.fps, format=args.format, template=args.template,
                              convention=args.convention, min_duration_ms=args.min_duration_ms, source=args.source))  # fmt: skip
     return 0
 

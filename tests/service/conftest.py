@@ -3,6 +3,7 @@ machine's real PostgreSQL and Redis (skipped with a reason when they are not rea
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -17,7 +18,7 @@ from egosim.calibration import BodyCalibration
 from egosim.session import save_session
 from egosim.settings import Settings
 from egosim.testing.motions import supine_motion
-from egosim.testing.services import egosim_command, unavailable
+from egosim.testing.services import ServiceUnavailable, egosim_command, postgres_schema, unavailable
 
 POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 REDIS_URL = os.environ.get("EGOSIM_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
@@ -83,24 +84,12 @@ def embedded(tmp_path_factory) -> Iterator[Server]:
 # -- real PostgreSQL and Redis --------------------------------------------------------------------------
 def fresh_postgres_schema(prefix: str) -> Iterator[str]:
     """A fresh schema in the test database (dropped afterwards), as an SQLAlchemy URL; skips without PostgreSQL."""
-    import sqlalchemy as sa
-
-    try:
-        engine = sa.create_engine(POSTGRES_URL, connect_args={"connect_timeout": 3})
-        with engine.connect() as conn:
-            conn.execute(sa.text("SELECT 1"))
-    except Exception as exc:  # noqa: BLE001
-        unavailable(f"PostgreSQL not reachable at {POSTGRES_URL} ({type(exc).__name__}); set EGOSIM_TEST_POSTGRES_URL")
-    schema = f"{prefix}_{uuid.uuid4().hex[:12]}"
-    with engine.begin() as conn:
-        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
-    sep = "&" if "?" in POSTGRES_URL else "?"
-    try:
-        yield f"{POSTGRES_URL}{sep}options=-csearch_path%3D{schema}"
-    finally:
-        with engine.begin() as conn:
-            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
-        engine.dispose()
+    with contextlib.ExitStack() as stack:
+        try:
+            url = stack.enter_context(postgres_schema(POSTGRES_URL, prefix))
+        except ServiceUnavailable as exc:
+            unavailable(f"{exc}; set EGOSIM_TEST_POSTGRES_URL")
+        yield url
 
 
 @pytest.fixture(scope="session")

@@ -8,19 +8,11 @@ import json
 import sys
 from typing import Any
 
-from egosim.errors import InputError
-
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
-    options: dict[str, Any] = {}
-    for pair in args.option or []:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise InputError(f"--option {pair!r} must look like key=value (e.g. shuffle=circular; see docs/analysis.md)")
-        try:
-            options[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            options[key] = raw
+    from egosim.cli import parse_option_pairs
+
+    options = parse_option_pairs(args.option)
     flags = {"k_max": args.k_max, "permutations": args.permutations, "seed": args.seed, "window_s": args.window_s,
              "overlap": args.overlap, "modalities": args.modalities, "neighbours": args.neighbours}  # fmt: skip
     options.update({k: v for k, v in flags.items() if v is not None})
@@ -34,9 +26,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     progress = None
     if not args.json and sys.stderr.isatty():
-        from egosim.cli import _progress_printer
+        from egosim.cli import progress_printer
 
-        progress = _progress_printer(True)
+        progress = progress_printer(True)
     out = Path(args.out)
     result = run_invariance([Path(d) for d in args.result_dirs], out, options=_options(args), progress=progress)
     for warning in result.get("warnings") or ():

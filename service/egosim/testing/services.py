@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import socket
 import sys
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -46,3 +49,31 @@ def free_port() -> int:
                 continue
             return port
     raise RuntimeError("no free TCP port on 127.0.0.1 outside the ephemeral range")
+
+
+class ServiceUnavailable(RuntimeError):
+    """A service a test or benchmark needs is not reachable (the message says which and where)."""
+
+
+@contextlib.contextmanager
+def postgres_schema(base_url: str, prefix: str) -> Iterator[str]:
+    """A fresh schema `<prefix>_<random>` in an existing PostgreSQL database, dropped afterwards, as an SQLAlchemy
+    URL whose connections use it; ServiceUnavailable when the server does not answer."""
+    import sqlalchemy as sa
+
+    engine = sa.create_engine(base_url, connect_args={"connect_timeout": 3})
+    try:
+        with engine.connect() as conn:
+            conn.execute(sa.text("SELECT 1"))
+    except Exception as exc:  # noqa: BLE001 - any driver or network error means "not there"
+        engine.dispose()
+        raise ServiceUnavailable(f"PostgreSQL not reachable at {base_url} ({type(exc).__name__})") from exc
+    schema = f"{prefix}_{uuid.uuid4().hex[:12]}"
+    with engine.begin() as conn:
+        conn.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
+    try:
+        yield f"{base_url}{'&' if '?' in base_url else '?'}options=-csearch_path%3D{schema}"
+    finally:
+        with engine.begin() as conn:
+            conn.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
+        engine.dispose()
