@@ -56,7 +56,7 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def served(env: dict[str, str], log: Path):
-    """`egosim serve` in a subprocess on a free port; yields its URL once /healthz answers."""
+    """`egosim serve` in a subprocess on a free port; yields (URL, pid) once /healthz answers."""
     port = free_port()
     full_env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | env
     with open(log, "wb") as out:
@@ -72,7 +72,7 @@ def served(env: dict[str, str], log: Path):
             if proc.poll() is not None or time.monotonic() > deadline:
                 raise SystemExit(f"egosim serve did not start; see {log}:\n{log.read_text()[-2000:]}")
             time.sleep(0.2)
-        yield url
+        yield url, proc.pid
     finally:
         proc.terminate()
         try:
@@ -189,7 +189,7 @@ def run_backend(name: str, args: argparse.Namespace, workdir: Path, session_path
         if name == "postgres":
             env["EGOSIM_DATABASE_URL"] = stack.enter_context(postgres_schema(POSTGRES_URL, "egosim_bench"))
         database_url = env.get("EGOSIM_DATABASE_URL") or f"sqlite:///{(data_dir / 'egosim.sqlite3').resolve()}"
-        url = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
+        url, _ = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
         key = make_key(database_url)
         print(f"{name}: {args.pollers} pollers + {args.submitters} submitters for {args.duration:g} s ...", file=sys.stderr)
         return asyncio.run(load(url, key, session_path, embodiment, args))

@@ -251,9 +251,12 @@ def validate_session(session: Session | Session2D) -> None:
     values = session.positions if isinstance(session, Session) else session.pixels
     what = "positions" if isinstance(session, Session) else "pixel coordinates"
     refuse_infinite(values, what)
-    with np.errstate(invalid="ignore"):
-        big = np.abs(values) > (MAX_COORDINATE_M if isinstance(session, Session) else 1e7)
-    if big.any():
+    limit_value = MAX_COORDINATE_M if isinstance(session, Session) else 1e7
+    # reductions, not np.abs(values) > limit: no temporary as large as the session (uploads of 100s of MB, #19)
+    extreme = max(abs(float(np.nanmax(values, initial=0.0))), abs(float(np.nanmin(values, initial=0.0)))) if values.size else 0.0
+    if extreme > limit_value:
+        with np.errstate(invalid="ignore"):
+            big = np.abs(values) > limit_value
         t = int(np.argwhere(big)[0][0 if isinstance(session, Session) else 1])
         limit = f"{MAX_COORDINATE_M:g} m" if isinstance(session, Session) else "1e7 pixels"
         raise InputError(

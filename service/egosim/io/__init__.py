@@ -132,7 +132,7 @@ def _canonical(session: Session | Session2D, path: Path, fmt: str, age_months: f
     if tuple(session.names) != BODY_25:
         session = _reorder(session)
     if isinstance(session, Session):
-        session.positions, conf = finalize(session.positions, session.confidence)
+        session.positions, conf = finalize(session.positions, session.confidence, copy=False)  # the reader's own
         session.confidence = conf.astype(np.float32)
     else:
         for c in range(session.n_cameras):

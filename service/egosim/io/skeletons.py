@@ -321,12 +321,14 @@ def map_to_body25(
     return finalize(out, conf)
 
 
-def finalize(positions: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def finalize(positions: np.ndarray, confidence: np.ndarray, *, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Missing -> NaN with confidence 0, then derive Neck/MidHip as midpoints where they are missing. ±inf is
-    corrupt data, not "missing": refused here, the step every importer's keypoints pass through."""
+    corrupt data, not "missing": refused here, the step every importer's keypoints pass through. `copy=False`
+    works on `positions` in place when it is float64 already (a caller that owns it: no second copy of a large
+    upload in memory)."""
     refuse_infinite(positions, "coordinates")
     refuse_infinite(confidence, "confidence values")
-    positions = np.array(positions, dtype=np.float64, copy=True)
+    positions = np.array(positions, dtype=np.float64, copy=True) if copy else np.asarray(positions, dtype=np.float64)
     confidence = np.nan_to_num(np.array(confidence, dtype=np.float64, copy=True), nan=0.0)
     missing = ~np.isfinite(positions).all(axis=-1) | (confidence <= 0)
     positions[missing] = np.nan
