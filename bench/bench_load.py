@@ -1,9 +1,11 @@
 """Benchmark: the request path under load (#19) — 200 pollers + 20 submitters against a real `egosim serve`.
 
-Run: .venv/bin/python bench/bench_load.py [--duration 60] [--backends embedded,postgres] [--out FILE]
+Run: .venv/bin/python bench/bench_load.py [--duration 60] [--backends embedded,postgres,celery] [--out FILE]
 
-Per backend, `egosim serve` runs in its own process (in-process job workers, no broker): "embedded" is the
-default SQLite file; "postgres" is a fresh schema in EGOSIM_TEST_POSTGRES_URL's database (dropped afterwards).
+Per backend, `egosim serve` runs in its own process: "embedded" is the default SQLite file with in-process job
+workers; "postgres" is a fresh schema in EGOSIM_TEST_POSTGRES_URL's database (dropped afterwards), also with
+in-process workers; "celery" is that PostgreSQL plus a broker (EGOSIM_TEST_REDIS_URL, queues of its own) and one
+`egosim worker` process, so the API process runs no jobs.
 This process then runs, for --duration seconds: --pollers tasks that each GET /api/v1/jobs/{id} every
 --poll-interval s (a job of their lab), --submitters tasks that each POST /api/v1/jobs (a few frames on a small
 session) every --submit-interval s, and one sampler that GETs /healthz every 0.1 s. Every request has its own
@@ -36,6 +38,7 @@ import httpx
 from egosim.testing.services import postgres_schema
 
 ROOT = Path(__file__).resolve().parents[1]
+REDIS_URL = os.environ.get("EGOSIM_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 POSTGRES_URL = os.environ.get("EGOSIM_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 TARGETS = {"errors": 0, "poll_p99_ms": 500.0, "healthz_p99_ms": 100.0}
 REQUEST_TIMEOUT_S = 30.0
@@ -73,6 +76,24 @@ def served(env: dict[str, str], log: Path):
                 raise SystemExit(f"egosim serve did not start; see {log}:\n{log.read_text()[-2000:]}")
             time.sleep(0.2)
         yield url, proc.pid
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@contextlib.contextmanager
+def worker(env: dict[str, str], log: Path):
+    """One `egosim worker --concurrency 1` (Celery) process for the duration."""
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | env
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "egosim.cli", "worker", "--concurrency", "1"], env=full_env,
+                                stdout=out, stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        yield proc
     finally:
         proc.terminate()
         try:
@@ -186,8 +207,12 @@ def run_backend(name: str, args: argparse.Namespace, workdir: Path, session_path
     if args.max_in_flight:
         env["EGOSIM_API_MAX_IN_FLIGHT"] = str(args.max_in_flight)
     with contextlib.ExitStack() as stack:
-        if name == "postgres":
+        if name in ("postgres", "celery"):
             env["EGOSIM_DATABASE_URL"] = stack.enter_context(postgres_schema(POSTGRES_URL, "egosim_bench"))
+        if name == "celery":  # jobs in a worker process of their own: the API process only answers requests
+            env["EGOSIM_BROKER_URL"] = REDIS_URL
+            env["EGOSIM_QUEUE_PREFIX"] = f"egosim-bench-{uuid.uuid4().hex[:8]}"
+            stack.enter_context(worker(env, workdir / f"{name}-worker.log"))
         database_url = env.get("EGOSIM_DATABASE_URL") or f"sqlite:///{(data_dir / 'egosim.sqlite3').resolve()}"
         url, _ = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
         key = make_key(database_url)
@@ -229,7 +254,9 @@ def table(results: dict[str, dict], args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of load per backend")
-    parser.add_argument("--backends", default="embedded,postgres", help="comma list of embedded, postgres")
+    parser.add_argument("--backends", default="embedded,postgres,celery",
+                        help="comma list of embedded, postgres (both with in-process job workers), celery (PostgreSQL + "
+                             "Redis + one worker process)")  # fmt: skip
     parser.add_argument("--pollers", type=int, default=200)
     parser.add_argument("--poll-interval", type=float, default=1.0, help="seconds between one poller's requests")
     parser.add_argument("--submitters", type=int, default=20)
@@ -244,8 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         workdir = Path(tmp)
         session_path = small_session(workdir)
         for name in args.backends.split(","):
-            if name not in ("embedded", "postgres"):
-                raise SystemExit(f"unknown backend {name!r}; use embedded and/or postgres")
+            if name not in ("embedded", "postgres", "celery"):
+                raise SystemExit(f"unknown backend {name!r}; use embedded, postgres and/or celery")
             results[name] = run_backend(name, args, workdir, session_path, embodiment)
     text = table(results, args)
     print(text)
