@@ -99,3 +99,43 @@ def test_sigkilled_worker_job_is_rerun_exactly_once(deployed, new_session_file, 
     assert not list((storage / "work").glob(f"{job_id}.*")), "the killed attempt's workspace was left behind"
     assert sorted(p.name for p in (storage / "jobs" / job_id).iterdir()) == ["report.json", "streams.mcap"]
 
+
+
+def test_sigkilled_worker_mid_batch_loses_no_job(deployed, new_session_file, wait_job, upload_file, tmp_path):
+    """#13: a batch of three sessions on one worker; the worker is killed while the first job is held half-way and
+    the others wait in the queue. A new worker finishes all three, each exactly once, the killed one on its
+    second attempt."""
+    from egosim.db.engine import Database
+    from egosim.db.models import Artifact, Report
+
+    release = tmp_path / "release"
+    with deployed.client() as client:
+        ids = [upload_file(client, new_session_file(60, seed=40 + k)).json()["id"] for k in range(3)]
+        deployed.start_worker()
+        r = client.post("/api/v1/batches", json={"session_ids": ids, "embodiments": ["stick"],
+                                                 "options": {"hold_until": str(release)}})  # fmt: skip
+        assert r.status_code == 202, r.text
+        batch_id = r.json()["id"]
+        deadline = time.monotonic() + 60
+        while True:  # one job held half-way, the others queued behind it (one worker process, concurrency 1)
+            jobs = client.get(f"/api/v1/batches/{batch_id}").json()["jobs"]
+            if any(j["status"] == "running" and j.get("progress", 0) >= 0.5 for j in jobs):
+                break
+            assert time.monotonic() < deadline, (jobs, _logs(deployed))
+            time.sleep(0.05)
+        for w in deployed.workers:
+            if w.proc.poll() is None:
+                w.kill()
+        release.touch()
+        deployed.start_worker()
+        finished = [wait_job(client, j["id"], timeout=120) for j in jobs]
+        assert [j["status"] for j in finished] == ["succeeded"] * 3, (finished, _logs(deployed))
+        assert sorted(j["attempts"] for j in finished) == [1, 1, 2], finished
+        batch = client.get(f"/api/v1/batches/{batch_id}").json()
+        assert batch["status"] == "succeeded" and batch["progress"] == pytest.approx(1.0)
+    db = Database(deployed.settings.resolved_database_url)
+    with db.session() as s:
+        for job in finished:
+            assert s.scalar(select(func.count()).select_from(Report).where(Report.job_id == job["id"])) == 1
+            assert s.scalar(select(func.count()).select_from(Artifact).where(Artifact.job_id == job["id"])) == 2
+    db.dispose()
