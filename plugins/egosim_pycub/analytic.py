@@ -9,10 +9,22 @@ forearm), legs (thigh, shank, foot), neck (head up, then ear line). See docs/emb
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from egosim.keypoints import INDEX
 
 from .kinematics import IcubKinematics
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of two 3-vectors, term for term the same arithmetic, without np.cross's ~15 µs of set-up."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a 3-vector (the same sqrt(v·v)), without its dispatch overhead."""
+    return math.sqrt(float(v @ v))
 
 
 def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -26,9 +38,9 @@ def subproblem1(axis: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
     """θ with rot(axis, θ) p as close as possible to q (angle between their projections on the axis plane)."""
     pp = p - axis * (axis @ p)
     qq = q - axis * (axis @ q)
-    if np.linalg.norm(pp) < 1e-9 or np.linalg.norm(qq) < 1e-9:
+    if _norm(pp) < 1e-9 or _norm(qq) < 1e-9:
         return 0.0
-    return float(np.arctan2(axis @ np.cross(pp, qq), pp @ qq))
+    return float(np.arctan2(axis @ _cross(pp, qq), pp @ qq))
 
 
 def subproblem2(a1: np.ndarray, a2: np.ndarray, p: np.ndarray, q: np.ndarray) -> list[tuple[float, float]]:
@@ -39,7 +51,7 @@ def subproblem2(a1: np.ndarray, a2: np.ndarray, p: np.ndarray, q: np.ndarray) ->
         return [(subproblem1(a1, p, q), 0.0)]
     alpha = (c12 * (a2 @ p) - a1 @ q) / den
     beta = (c12 * (a1 @ q) - a2 @ p) / den
-    cross = np.cross(a1, a2)
+    cross = _cross(a1, a2)
     gamma_sq = (p @ p - alpha**2 - beta**2 - 2 * alpha * beta * c12) / (cross @ cross)
     gammas = [0.0] if gamma_sq <= 0 else [np.sqrt(gamma_sq), -np.sqrt(gamma_sq)]
     out = []
@@ -50,7 +62,7 @@ def subproblem2(a1: np.ndarray, a2: np.ndarray, p: np.ndarray, q: np.ndarray) ->
 
 
 def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = np.linalg.norm(v)
+    n = _norm(v)
     return v / n if np.isfinite(n) and n > 1e-9 else None
 
 
@@ -62,7 +74,7 @@ def frame_from(right: np.ndarray, up: np.ndarray) -> np.ndarray | None:
     u = _unit(up - r * (r @ up))
     if u is None:
         return None
-    return np.column_stack([r, u, np.cross(r, u)])
+    return np.column_stack([r, u, _cross(r, u)])
 
 
 class AnalyticSolver:
@@ -159,7 +171,7 @@ class AnalyticSolver:
                 continue
             lat0 = zero_dir(a, b)
             fwd0 = _unit(z["Nose"] - 0.5 * (z[a] + z[b]))
-            up, up0 = _unit(np.cross(forward, lateral)), _unit(np.cross(fwd0, lat0))
+            up, up0 = _unit(_cross(forward, lateral)), _unit(_cross(fwd0, lat0))
             if up is None or up0 is None:
                 continue
             self._pick(("neck_pitch", "neck_roll"), subproblem2(ax["neck_pitch"], ax["neck_roll"], up0, up), q)

@@ -56,6 +56,9 @@ def locate() -> ModelFiles:
     return files
 
 
+#: the 40 finger joints (type="revolute"), made rigid in the replay's URDF (see `pybullet_urdf_text`)
+_FINGER_JOINT = re.compile(r'(<joint name="[lr]_hand_(?:thumb|index|middle|ring|little)_\d_joint"\s+type=")revolute(")')
+
 _MESH = re.compile(r'filename="package://iCub/meshes/visual/([^"]+)\.obj"(\s+scale="([^"]+)")?')
 
 
@@ -77,7 +80,7 @@ def _simplified_dir() -> Path:
     return _SIMPLIFIED_DIR[0]
 
 
-def pybullet_urdf_text(files: ModelFiles, cell: float = 0.0) -> str:
+def pybullet_urdf_text(files: ModelFiles, cell: float = 0.0, rigid_fingers: bool = False) -> str:
     """full.urdf with absolute mesh paths; collision meshes swapped for pyCub's shipped convex decompositions.
 
     PyBullet turns a concave collision OBJ into a single convex hull (a hand with fingers becomes a blob); the
@@ -85,6 +88,11 @@ def pybullet_urdf_text(files: ModelFiles, cell: float = 0.0) -> str:
     same swap at start-up, but writes into its package directory. With `cell` > 0 (metres) the visual meshes
     are replaced by vertex-clustered copies (see `meshes`, made once per process in a temporary folder): visual
     meshes only feed the eye cameras' renderer.
+
+    With `rigid_fingers` the 40 finger joints become fixed joints at their zero angle. The replay holds the fingers
+    at 0 anyway (no input observes them); as position-controlled joints they were 40 of the 75 degrees of freedom
+    the dynamics solve for (and 40 motor rows in every constraint solve), ~3.4x the simulation time. The finger
+    links, their meshes and link indices stay as they are.
     """
     from . import meshes  # numpy only, and only when visuals are simplified
 
@@ -116,16 +124,19 @@ def pybullet_urdf_text(files: ModelFiles, cell: float = 0.0) -> str:
             in_collision = True
         elif "</collision>" in line:
             in_collision = False
-        out.append(_MESH.sub(swap, line))
+        line = _MESH.sub(swap, line)
+        out.append(_FINGER_JOINT.sub(r"\1fixed\2", line) if rigid_fingers else line)
     return "".join(out)
 
 
-def write_pybullet_urdf(files: ModelFiles, folder: Path | None = None, visual_cell: float = 0.0) -> Path:
+def write_pybullet_urdf(
+    files: ModelFiles, folder: Path | None = None, visual_cell: float = 0.0, rigid_fingers: bool = False
+) -> Path:
     """Write `pybullet_urdf_text` to a (temporary) folder and return the file's path.
 
     `visual_cell` > 0 (metres) swaps the visual meshes for vertex-clustered copies (see `pybullet_urdf_text`).
     """
     folder = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="egosim_pycub_"))
     path = folder / "icub_full_pybullet.urdf"
-    path.write_text(pybullet_urdf_text(files, visual_cell))
+    path.write_text(pybullet_urdf_text(files, visual_cell, rigid_fingers))
     return path

@@ -1,9 +1,9 @@
 """PyBullet (DIRECT) replay of a retargeted iCub trajectory: position control at the session rate, skin, eyes, IMU.
 
 The base follows the retargeted root pose kinematically (reset every frame; pyCub's robot is fixed-base too);
-every movable joint is position-controlled towards its target with the URDF's force limits (fingers held at 0,
-eyes at 0 or fixating). Each session frame runs `physics_hz / fps` physics steps, then the sensors are read.
-With touch it also writes `/touch/contacts` (`contacts`) and, with touch or vision, `/vision/hands`
+every movable joint is position-controlled towards its target with the URDF's force limits (eyes at 0 or
+fixating; the fingers are rigid at 0, see `data.pybullet_urdf_text`). Each session frame runs `physics_hz / fps`
+physics steps, then the sensors are read. With touch it also writes `/touch/contacts` (`contacts`) and, with touch or vision, `/vision/hands`
 (`vision.HandViews`) for behaviour annotation; the links are labelled by `bodymap`.
 """
 
@@ -23,7 +23,7 @@ from . import data
 from .contacts import ContactFinder
 from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
 from .skin import Skin
-from .vision import EyeCameras, HandViews, anaglyph, load_renderer
+from .vision import EyeCameras, FrustumCuller, HandViews, anaglyph, load_renderer, visual_boxes
 
 FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
 _SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
@@ -40,7 +40,8 @@ class Replayer:
         self._renderer = load_renderer(pb, self.client, str(self.options.get("vision_renderer", "tiny")))
         # Visual meshes only feed the eye cameras: vertex-clustered copies render ~3x faster (see `meshes`).
         visual_cell = float(self.options.get("vision_mesh_mm", 0.0)) / 1000.0
-        self._urdf_dir = data.write_pybullet_urdf(files, visual_cell=visual_cell).parent
+        # The fingers are held at 0 (nothing observes them): rigid, they leave the dynamics 35 instead of 75 DOF.
+        self._urdf_dir = data.write_pybullet_urdf(files, visual_cell=visual_cell, rigid_fingers=True).parent
         self.robot = pb.loadURDF(
             str(self._urdf_dir / "icub_full_pybullet.urdf"), useFixedBase=True, physicsClientId=self.client
         )
@@ -62,6 +63,10 @@ class Replayer:
         self.body_ids = [self.joint_index[j] for j in BODY_JOINTS]
         self.tf_links = [n for n in self.link_index if not any(s in n for s in _SKIP_TF)]
         self.floor: int | None = None
+        # the eyes render only the links whose visual box reaches their view (`vision.FrustumCuller`)
+        self.culler = FrustumCuller(
+            pb, self.client, self.robot, *visual_boxes(self._urdf_dir / "icub_full_pybullet.urdf", self.link_index)
+        )
         self.contacts = ContactFinder(
             pb, self.client, self.robot, self.link_index, float(self.options["contact_distance"])
         )
@@ -148,7 +153,7 @@ class Replayer:
         if want & {"vision", "touch"} or o["fixate"] != "none":  # touch too: hand regard needs the eyes' poses
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
                               int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits,
-                              renderer=self._renderer[0])  # fmt: skip
+                              renderer=self._renderer[0], culler=self.culler)  # fmt: skip
         hand_views = (
             HandViews(pb, c, self.robot, self.link_index, cams)
             if cams is not None and want & {"vision", "touch"}
@@ -234,9 +239,11 @@ class Replayer:
                 t_hands += time.perf_counter() - t5
             if cams is not None and "vision" in want and (t % int(o["vision_every"]) == 0 or t == anaglyph_at):
                 t3 = time.perf_counter()
-                (left, seg_l), (right, _) = cams.render(0, True), cams.render(1, True)
+                # the segmentation mask only counts the frames that show the fixated hand
+                left, right = cams.render(0, fix_link is not None), cams.render(1)
                 t_vis += time.perf_counter() - t3
                 if fix_link is not None:
+                    left, seg_l = left
                     hand_id = self.robot + ((self.link_index[fix_link] + 1) << 24)
                     stats["hand_visible_frames"] += bool(np.any(seg_l == hand_id))
                 sink.write_image("/vision/left", t_ns, left, "l_eye_pupil")

@@ -12,6 +12,8 @@ llvmpipe software rasteriser, about 3x slower than TinyRenderer on the same mesh
 from __future__ import annotations
 
 import importlib.util
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 from egosim.annotation.view import hand_in_view
@@ -49,18 +51,149 @@ def _rotation(pb, quat) -> np.ndarray:
     return np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
 
 
+NEAR, FAR = 0.01, 5.0  # the eye cameras' clipping planes (metres)
+
+_CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
+
+
+def _quat_matrices(quat_xyzw: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of (N, 4) unit quaternions x y z w."""
+    x, y, z, w = quat_xyzw.T
+    return np.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    ], axis=-1).reshape(-1, 3, 3)  # fmt: skip
+
+
+def _obj_vertices(path: Path) -> np.ndarray:
+    text = path.read_text()
+    rows = [line[2:] for line in text.splitlines() if line.startswith("v ")]
+    return np.array(" ".join(rows).split(), dtype=float).reshape(-1, 3) if rows else np.zeros((0, 3))
+
+
+def visual_boxes(urdf: Path, link_index: dict[str, int]) -> tuple[list[int], np.ndarray]:
+    """(link indices, (L, 8, 3) corners of each link's visual-mesh bounding box in its URDF link frame).
+
+    Read from the URDF the replay loaded (absolute mesh paths): `<visual><origin>` and the mesh's vertices times
+    its scale. Links without a mesh visual are left out (they are never culled)."""
+    from scipy.spatial.transform import Rotation
+
+    links, boxes = [], []
+    for link in ET.parse(urdf).getroot().iter("link"):
+        name = link.get("name")
+        if name not in link_index:
+            continue
+        corners = []
+        for vis in link.findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            if mesh is None:
+                corners = []
+                break
+            v = _obj_vertices(Path(mesh.get("filename", "")))
+            if not len(v):
+                continue
+            v = v * np.array([float(x) for x in mesh.get("scale", "1 1 1").split()])
+            origin = vis.find("origin")
+            xyz = np.array([float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+            rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            v = v @ Rotation.from_euler("xyz", rpy).as_matrix().T + xyz
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            corners.append(lo + _CORNERS * (hi - lo))
+        if corners:
+            c = np.vstack(corners)
+            lo, hi = c.min(axis=0), c.max(axis=0)
+            links.append(link_index[name])
+            boxes.append(lo + _CORNERS * (hi - lo))
+    return links, np.array(boxes).reshape(-1, 8, 3)
+
+
+class FrustumCuller:
+    """Hides, before each eye image, the robot links whose visual box lies wholly outside that eye's view.
+
+    TinyRenderer transforms every triangle of every visible shape, in view or not (its cost grows with the scene's
+    triangle count, not the pixels), and skips shapes whose colour has alpha 0. A link whose 8 box corners are all
+    outside one plane of the view frustum (near, far or a side) cannot put a pixel into the image, so setting its
+    alpha to 0 for that image leaves the image (and its segmentation) unchanged. Only links whose visibility
+    changes since the last image are touched (`changeVisualShape`, ~20 µs each).
+    """
+
+    def __init__(self, pb, client: int, robot: int, links: list[int], boxes: np.ndarray) -> None:
+        self.pb, self.client, self.robot = pb, client, robot
+        self.links, self.boxes = list(links), np.asarray(boxes, dtype=float)
+        self.base = [i for i, link in enumerate(self.links) if link < 0]
+        self.others = [i for i, link in enumerate(self.links) if link >= 0]
+        info = pb.getDynamicsInfo(robot, -1, physicsClientId=client)
+        # base pose = its inertial frame; the URDF link frame is that frame times the inverse local inertial frame
+        self._base_inertial = pb.invertTransform(info[3], info[4])
+        self.rgba: dict[int, list[float]] = {}
+        for shape in pb.getVisualShapeData(robot, physicsClientId=client):
+            if shape[0] == robot:
+                self.rgba.setdefault(shape[1], list(shape[7]))
+        self.shown = np.ones(len(self.links), dtype=bool)
+        self.hidden_images = 0
+
+    def link_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(L, 3) positions and (L, 3, 3) rotations of the culled links' URDF frames, world."""
+        pb, c = self.pb, self.client
+        pos = np.zeros((len(self.links), 3))
+        quat = np.zeros((len(self.links), 4))
+        quat[:, 3] = 1.0
+        if self.others:
+            states = pb.getLinkStates(self.robot, [self.links[i] for i in self.others], computeForwardKinematics=1,
+                                      physicsClientId=c)  # fmt: skip
+            pos[self.others] = [s[4] for s in states]
+            quat[self.others] = [s[5] for s in states]
+        if self.base:
+            p, q = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
+            p, q = pb.multiplyTransforms(p, q, *self._base_inertial)
+            pos[self.base], quat[self.base] = p, q
+        return pos, _quat_matrices(quat)
+
+    def visible(self, cam: np.ndarray, rot: np.ndarray, tan_x: float, tan_y: float) -> np.ndarray:
+        """(L,) whether each link's box may reach the view of a camera at `cam` with axes `rot` (see `camera`)."""
+        tan_x, tan_y = 1.05 * tan_x, 1.05 * tan_y  # a margin: culling must never remove a visible pixel
+        pos, rots = self.link_frames()
+        world = np.einsum("lij,lkj->lki", rots, self.boxes) + pos[:, None, :]  # (L, 8, 3)
+        local = (world - cam) @ rot  # right, up, backwards
+        x, y, d = local[..., 0], local[..., 1], -local[..., 2]
+        outside = (
+            (d < NEAR - 0.005).all(axis=1) | (d > FAR + 0.005).all(axis=1)
+            | (x > d * tan_x).all(axis=1) | (x < -d * tan_x).all(axis=1)
+            | (y > d * tan_y).all(axis=1) | (y < -d * tan_y).all(axis=1)
+        )  # fmt: skip
+        return ~outside
+
+    def apply(self, show: np.ndarray) -> None:
+        pb, c = self.pb, self.client
+        for i in np.flatnonzero(show != self.shown):
+            link = self.links[i]
+            rgba = self.rgba.get(link, [1.0, 1.0, 1.0, 1.0])
+            pb.changeVisualShape(self.robot, link, rgbaColor=rgba if show[i] else [*rgba[:3], 0.0],
+                                 physicsClientId=c)  # fmt: skip
+        self.shown = show.copy()
+        self.hidden_images += int((~show).sum())
+
+    def restore(self) -> None:
+        self.apply(np.ones(len(self.links), dtype=bool))
+
+
 class EyeCameras:
     """Renders both eyes of a PyBullet robot; `fixate(target)` turns eyes_tilt and the two pans towards a point."""
 
     def __init__(self, pb, client: int, robot: int, link_index: dict[str, int], joint_index: dict[str, int],
                  width: int, height: int, fov_deg: float, limits: dict[str, tuple[float, float]],
-                 renderer: int | None = None) -> None:  # fmt: skip
+                 renderer: int | None = None, culler: FrustumCuller | None = None) -> None:  # fmt: skip
         self.pb, self.client, self.robot = pb, client, robot
+        self.culler = culler  # hides links out of each eye's view before it renders (None: renders everything)
         self.renderer = pb.ER_TINY_RENDERER if renderer is None else renderer
         self.links = [link_index[e] for e in EYES]
         self.joint_index = joint_index
         self.width, self.height, self.fov_deg = width, height, float(fov_deg)
-        self.projection = pb.computeProjectionMatrixFOV(fov_deg, width / height, 0.01, 5.0, physicsClientId=client)
+        self.projection = pb.computeProjectionMatrixFOV(fov_deg, width / height, NEAR, FAR, physicsClientId=client)
+        # frustum half-widths at unit depth (the FOV is vertical, as computeProjectionMatrixFOV takes it)
+        self.tan_y = float(np.tan(np.deg2rad(fov_deg) / 2))
+        self.tan_x = self.tan_y * width / height
         self.limits = limits
         # Gaze and up axes in the pupil's own frame, read at the current (zero) pose: forward = root -x, up = root z.
         rot = _rotation(pb, pb.getLinkState(robot, self.links[0], physicsClientId=client)[5])
@@ -88,6 +221,8 @@ class EyeCameras:
         """RGB (H, W, 3) uint8 of one eye; with `segmentation` also the (H, W) PyBullet object/link mask."""
         pb = self.pb
         cam, rot = self.camera(eye)
+        if self.culler is not None:
+            self.culler.apply(self.culler.visible(cam, rot, self.tan_x, self.tan_y))
         view = pb.computeViewMatrix(
             cam.tolist(), (cam - rot[:, 2]).tolist(), rot[:, 1].tolist(), physicsClientId=self.client
         )

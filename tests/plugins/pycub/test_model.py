@@ -62,3 +62,18 @@ def test_jacobians_match_finite_differences(kin):
         dq = q.copy()
         dq[i] += eps
         np.testing.assert_allclose((kin.keypoints(dq) - pos) / eps, jac[:, :, i], atol=1e-5)
+
+
+def test_replay_urdf_has_rigid_fingers(files, replayer):
+    """The replay's URDF makes the 40 finger joints fixed (#23); the links and their indices stay."""
+    import re
+
+    from egosim_pycub import data
+
+    plain, rigid = data.pybullet_urdf_text(files), data.pybullet_urdf_text(files, rigid_fingers=True)
+    finger = r'<joint name="[lr]_hand_\w+_\d_joint"\s+type="(\w+)"'
+    assert set(re.findall(finger, plain)) == {"revolute"} and len(re.findall(finger, plain)) == 40
+    assert set(re.findall(finger, rigid)) == {"fixed"}
+    assert rigid.count("<link ") == plain.count("<link ")
+    assert len(replayer.movable) == 35  # 75 movable joints in full.urdf, less the fingers
+    assert "r_hand_thumb_3" in replayer.link_index and "l_hand_little_3" in replayer.link_index

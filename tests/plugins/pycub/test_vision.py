@@ -115,3 +115,39 @@ def test_egl_failure_falls_back_to_tinyrenderer_with_a_warning():
         assert renderer == pb.ER_TINY_RENDERER and plugin is None
         assert "EGL" in warning and "TinyRenderer" in warning
     assert load_renderer(pb, 0, "tiny") == (pb.ER_TINY_RENDERER, None, None)
+
+
+def test_frustum_culling_leaves_the_images_unchanged(replayer, pose):
+    """Links whose visual box is outside an eye's view are hidden for that image (#23): same pixels, same mask."""
+    from egosim_pycub.vision import EyeCameras
+
+    culler = replayer.culler
+    try:
+        plain = EyeCameras(pb, replayer.client, replayer.robot, replayer.link_index, replayer.joint_index,
+                           48, 48, 60.0, replayer.limits)  # fmt: skip
+        culled = EyeCameras(pb, replayer.client, replayer.robot, replayer.link_index, replayer.joint_index,
+                            48, 48, 60.0, replayer.limits, culler=culler)  # fmt: skip
+        root = np.array([0.0, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0])
+        poses = [
+            pose(l_shoulder_pitch=-60, l_shoulder_roll=30, l_elbow=100),
+            pose(neck_pitch=-30, l_hip_pitch=70, r_hip_pitch=60, l_knee=-40),
+            pose(r_shoulder_pitch=-80, r_elbow=90, neck_yaw=30),
+        ]
+        hidden = 0
+        for q in poses:
+            replayer._set_pose(root, q, eyes=np.zeros(3))
+            hand = np.array(pb.getLinkState(replayer.robot, replayer.link_index["l_hand"], computeForwardKinematics=1,
+                                            physicsClientId=replayer.client)[0])  # fmt: skip
+            for fixate in (False, True):
+                if fixate:
+                    plain.fixate(hand)
+                for eye in (0, 1):
+                    culler.restore()
+                    rgb, seg = plain.render(eye, segmentation=True)
+                    rgb_c, seg_c = culled.render(eye, segmentation=True)
+                    hidden += int((~culler.shown).sum())
+                    np.testing.assert_array_equal(rgb, rgb_c)
+                    np.testing.assert_array_equal(seg, seg_c)
+        assert hidden > 0  # something was culled
+    finally:
+        culler.restore()
