@@ -10,8 +10,15 @@ x-egosim: &egosim
     EGOSIM_DATABASE_URL: postgresql+psycopg://egosim:${POSTGRES_PASSWORD:?Variable not set}@postgres:5432/egosim
     EGOSIM_BROKER_URL: redis://redis:6379/0
     EGOSIM_DATA_DIR: /data
+    # Uploads and artifacts in the object store (SeaweedFS below); a cloud bucket: set these three in .env
+    # (EGOSIM_S3_ENDPOINT_URL empty for AWS). file:///data/storage = the shared volume instead (docs/service.md).
+    EGOSIM_STORAGE_URL: ${EGOSIM_STORAGE_URL:-s3://egosim}
+    EGOSIM_S3_ENDPOINT_URL: ${EGOSIM_S3_ENDPOINT_URL-http://seaweedfs:8333}
+    AWS_ACCESS_KEY_ID: ${AWS_ACCESS_KEY_ID:-egosim}
+    AWS_SECRET_ACCESS_KEY: ${AWS_SECRET_ACCESS_KEY:-egosim-secret}
+    AWS_REGION: ${AWS_REGION:-us-east-1}
   volumes:
-    - artifacts:/data  # uploads and job artifacts, shared by the API and every worker
+    - artifacts:/data  # local scratch (spooled uploads, job workspaces); the storage itself with file:// only
   restart: unless-stopped
 
 services:
@@ -42,6 +49,23 @@ services:
       retries: 20
     restart: unless-stopped
 
+  seaweedfs:
+    # S3-compatible object store (uploads and artifacts). Only the identity in AWS_* below is accepted.
+    image: chrislusf/seaweedfs:latest
+    command: ["server", "-dir=/data", "-ip=seaweedfs", "-ip.bind=0.0.0.0", "-s3", "-s3.port=8333",
+              "-master.telemetry=false", "-s3.port.iceberg=0", "-s3.port.lance=0"]
+    environment:
+      AWS_ACCESS_KEY_ID: ${AWS_ACCESS_KEY_ID:-egosim}
+      AWS_SECRET_ACCESS_KEY: ${AWS_SECRET_ACCESS_KEY:-egosim-secret}
+    volumes:
+      - objects:/data
+    healthcheck:
+      test: ["CMD-SHELL", "wget -q -O /dev/null http://127.0.0.1:9333/cluster/status"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
   api:
     <<: *egosim
     command: ["egosim", "serve", "--host", "0.0.0.0", "--port", "8000"]
@@ -50,6 +74,7 @@ services:
     depends_on:
       postgres: {condition: service_healthy}
       redis: {condition: service_healthy}
+      seaweedfs: {condition: service_healthy}
     healthcheck:
       # ready = database, broker and storage all answer (GET /readyz)
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=3)"]
@@ -76,3 +101,4 @@ volumes:
   pgdata:
   redisdata:
   artifacts:
+  objects:

@@ -20,6 +20,11 @@ class Settings(BaseSettings):
     data_dir: Path = Field(Path("./egosim-data"), description="artifacts, uploads and the default SQLite file")
     database_url: str | None = Field(None, description="SQLAlchemy URL; default sqlite:///<data_dir>/egosim.sqlite3")
     broker_url: str | None = Field(None, description="Celery broker (redis://...); unset = in-process worker pool")
+    # -- storage (CONTRACT §12, docs/service.md "Object storage") --------------------------------------------
+    #: file:///PATH (default: <data_dir>/storage) or s3://BUCKET[/PREFIX] for any S3-compatible object store
+    storage_url: str | None = Field(None, description="file:///PATH or s3://BUCKET[/PREFIX]; default <data_dir>/storage")
+    #: the S3 endpoint of a non-AWS store (SeaweedFS, MinIO, Ceph RGW...); credentials: AWS_* variables
+    s3_endpoint_url: str | None = Field(None, description="S3 endpoint URL for a non-AWS store")
     #: upgrade the database schema on start; when false an old schema makes the service refuse to start
     auto_migrate: bool = True
     max_upload_bytes: int = Field(512 * 1024 * 1024, gt=0, description="largest accepted session upload")
@@ -84,11 +89,28 @@ class Settings(BaseSettings):
         if self.api_threads is not None and self.api_threads < self.api_max_in_flight + 1:
             raise ValueError(f"EGOSIM_API_THREADS ({self.api_threads}) must exceed EGOSIM_API_MAX_IN_FLIGHT "
                              f"({self.api_max_in_flight}), or admitted requests could wait for a thread")
+        if self.storage_url is not None:
+            scheme = self.storage_url.split("://", 1)[0] if "://" in self.storage_url else ""
+            if scheme not in ("file", "s3") or not self.storage_url.split("://", 1)[1].strip("/"):
+                raise ValueError(f"EGOSIM_STORAGE_URL ({self.storage_url!r}) must be file:///PATH or s3://BUCKET[/PREFIX]")
         return self
 
     @property
     def artifacts_dir(self) -> Path:
+        """The local storage root: the path of a file:// storage URL, else <data_dir>/storage."""
+        if self.storage_url and self.storage_url.startswith("file://"):
+            from urllib.parse import unquote, urlparse
+
+            return Path(unquote(urlparse(self.storage_url).path))
         return self.data_dir / "storage"
+
+    @property
+    def storage_path(self) -> Path:
+        return self.artifacts_dir
+
+    @property
+    def resolved_storage_url(self) -> str:
+        return self.storage_url or self.artifacts_dir.resolve().as_uri()
 
     @property
     def heavy_queue(self) -> str:

@@ -10,7 +10,6 @@ returned numbers as the job's report.
 
 from __future__ import annotations
 
-import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -31,17 +30,9 @@ Progress = Callable[..., None]
 
 def input_folder(storage: Storage, job_id: str, names: list[str], scratch: Path) -> Path:
     """A local folder holding the committed artifacts `names` of job `job_id`: the job's own folder when the
-    storage keeps them together on this machine, else links to each local copy under `scratch/<job_id>/`."""
-    paths = [storage.artifact_path(job_id, name) for name in names]
-    parents = {p.parent for p in paths}
-    if paths and all(p.is_file() for p in paths) and len(parents) == 1:
-        return parents.pop()
-    folder = scratch / job_id
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, path in zip(names, paths, strict=True):
-        if path.is_file():
-            os.symlink(path, folder / name)
-    return folder
+    storage keeps them together on this machine, else local copies or links under `scratch/<job_id>/`
+    (object storage downloads them there)."""
+    return storage.fetch_artifacts(job_id, names, scratch)
 
 
 def _inputs(ctx: JobContext, job_id: str) -> tuple[str, list[dict[str, Any]], dict[str, Any]]:

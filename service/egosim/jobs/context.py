@@ -7,7 +7,7 @@ import socket
 from dataclasses import dataclass, field
 
 from egosim.db.engine import Database
-from egosim.jobs.storage import LocalStorage, Storage
+from egosim.jobs.storage import Storage, open_storage
 from egosim.settings import Settings
 
 
@@ -26,5 +26,5 @@ class JobContext:
     def from_settings(cls, settings: Settings, worker: str | None = None, pool_capacity: int | None = None) -> JobContext:
         """`pool_capacity`: the API's, sized from its in-flight bound (docs/reliability.md); else the default."""
         db = Database(settings.resolved_database_url, pool_capacity)
-        storage = LocalStorage(settings.artifacts_dir)
+        storage = open_storage(settings)  # EGOSIM_STORAGE_URL: local files or an S3-compatible store
         return cls(settings, db, storage, worker or default_worker_name())

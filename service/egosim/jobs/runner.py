@@ -233,14 +233,15 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
         embodiment, modalities, options = job.embodiment, job.modalities, dict(job.options or {})
         frames = (job.frame_start, job.frame_stop) if job.frame_start is not None or job.frame_stop is not None else None
         age_months = record.age_months
-        session_path = ctx.storage.session_path(record.storage_key)
+        session_key = record.storage_key
         # The coding pinned at creation, read from its stored events (exactly what was accepted at upload);
         # None when the job has none or it was deleted since: the job then runs without a comparison.
         coding = coding_of(db, job.coding_id) if job.coding_id else None
     registry.get(embodiment)  # InputError naming the available ones if it vanished since the job was created
     run.progress(0.0, "loading session")
     started = time.perf_counter()
-    session = load_session(session_path)
+    with ctx.storage.local_session(session_key) as session_path:  # object storage: a copy in local scratch
+        session = load_session(session_path)
     import_seconds = time.perf_counter() - started
     if age_months is None:
         age_months = session.subject.age_months
@@ -266,6 +267,8 @@ def json_safe(value: Any) -> Any:
 def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[str, Any], duration: float) -> str:  # noqa: ANN001
     files = describe_files(workspace)
     report = json_safe(report)
+    # Object storage uploads the files here, outside the transaction (unpublished until commit_job below).
+    ctx.storage.stage_job(job_id, workspace)
     with ctx.db.session() as db:
         job = db.get(Job, job_id)
         done = db.execute(
@@ -279,6 +282,7 @@ def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[
             record_artifacts(db, job_id, files)
         else:
             record_results(db, job_id, job.lab_id, report, files, workspace)
-        # The rename happens while the job row is locked by the UPDATE above: if it fails, nothing is recorded.
+        # The publish (a rename; the manifest object for object storage) happens while the job row is locked by
+        # the UPDATE above: if it fails, nothing is recorded.
         ctx.storage.commit_job(job_id, workspace)
     return "succeeded"

@@ -3,11 +3,16 @@
 Keys are built here from server-made ids and fixed file names, never from anything a client sends. A job writes
 into a private workspace and `commit_job` moves the whole folder into place with one rename, so readers see
 either no artifacts or all of them, and a retried job (acks_late redelivery) can simply start again.
+
+The object-storage implementation (S3-compatible stores) is `egosim.jobs.s3_storage.S3Storage`: the same
+interface, with local scratch for uploads and workspaces and a manifest object as the atomic publish.
+`open_storage(settings)` picks one from ``EGOSIM_STORAGE_URL`` (CONTRACT §12).
 """
 
 from __future__ import annotations
 
 import abc
+import contextlib
 import os
 import re
 import shutil
@@ -15,7 +20,10 @@ import stat
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
+
+if TYPE_CHECKING:
+    from egosim.settings import Settings
 
 _SAFE_ID = re.compile(r"^[0-9a-f]{32}$")
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,199}$")
@@ -70,8 +78,20 @@ def _check_name(value: str) -> str:
     return value
 
 
+class StorageUnavailable(ConnectionError):
+    """The store does not answer (or answers "try later"): a transient fault, retried by the job runner."""
+
+
 class Storage(abc.ABC):
-    """Where uploaded sessions and job artifacts live."""
+    """Where uploaded sessions and job artifacts live.
+
+    Every method takes keys and ids, never client paths. The methods with a body below are what callers that
+    must work on any backend use (`local_session`, `stage_job`, `fetch_artifacts`, `artifact_size`,
+    `local_artifact`, `read_artifact`); the local backend answers them from its files, others override them.
+    """
+
+    #: what /readyz reports as the storage kind
+    kind = "local"
 
     @property
     @abc.abstractmethod
@@ -136,6 +156,58 @@ class Storage(abc.ABC):
     @abc.abstractmethod
     def check(self) -> None:
         """Raise OSError if the storage cannot be written (readiness)."""
+
+    # -- backend-neutral access (what the API and the job runner use) ---------------------------------------
+    @contextlib.contextmanager
+    def local_session(self, key: str) -> Iterator[Path]:
+        """A local file of the stored session for the duration of the block (the stored file itself here; a
+        copy in local scratch, removed afterwards, for object storage)."""
+        yield self.session_path(key)
+
+    def stage_job(self, job_id: str, workspace: Path) -> None:
+        """Make a finished workspace ready to publish (object storage uploads it here, outside the database
+        transaction); nothing to do for local files. Publishing stays `commit_job`'s, and staged data stays
+        invisible until then."""
+        return None
+
+    def fetch_artifacts(self, job_id: str, names: list[str], scratch: Path) -> Path:
+        """A local folder holding the committed artifacts `names` of job `job_id`: the job's own folder when the
+        storage keeps them together on this machine, else links to (or copies of) each under `scratch/<job_id>/`."""
+        paths = [self.artifact_path(job_id, name) for name in names]
+        parents = {p.parent for p in paths}
+        if paths and all(p.is_file() for p in paths) and len(parents) == 1:
+            return parents.pop()
+        folder = scratch / job_id
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, path in zip(names, paths, strict=True):
+            if path.is_file():
+                os.symlink(path, folder / name)
+        return folder
+
+    def local_artifact(self, job_id: str, name: str) -> Path | None:
+        """A local regular file of the committed artifact to serve as it is, or None (missing, or a backend
+        without local files: then `artifact_size` and `read_artifact` serve it)."""
+        path = self.artifact_path(job_id, name)
+        return path if path.is_file() else None
+
+    def artifact_size(self, job_id: str, name: str) -> int | None:
+        """The committed artifact's size in bytes, or None when it is missing."""
+        path = self.local_artifact(job_id, name)
+        return os.lstat(path).st_size if path is not None else None
+
+    def read_artifact(self, job_id: str, name: str, start: int = 0, end: int | None = None,
+                      chunk: int = 1 << 20) -> Iterator[bytes]:
+        """Bytes `start`..`end` (inclusive; None = to the end) of a committed artifact, in chunks."""
+        with self.open_artifact(job_id, name) as fh:
+            fh.seek(start)
+            left = None if end is None else end - start + 1
+            while left is None or left > 0:
+                data = fh.read(chunk if left is None else min(chunk, left))
+                if not data:
+                    return
+                if left is not None:
+                    left -= len(data)
+                yield data
 
 
 class LocalStorage(Storage):
@@ -259,3 +331,15 @@ class LocalStorage(Storage):
 
 def make_storage(root: str | os.PathLike[str]) -> LocalStorage:
     return LocalStorage(root)
+
+
+def open_storage(settings: Settings) -> Storage:
+    """The storage ``EGOSIM_STORAGE_URL`` names: ``file:///PATH`` (default ``EGOSIM_DATA_DIR/storage``) or
+    ``s3://BUCKET[/PREFIX]`` (endpoint ``EGOSIM_S3_ENDPOINT_URL``, credentials from the ``AWS_*`` variables).
+    Nothing is contacted here: a store that is down shows on /readyz and in jobs, not as a failed start."""
+    url = settings.resolved_storage_url
+    if url.startswith("s3://"):
+        from egosim.jobs.s3_storage import S3Storage
+
+        return S3Storage.from_url(url, endpoint_url=settings.s3_endpoint_url, scratch=settings.data_dir / "scratch")
+    return LocalStorage(settings.storage_path)

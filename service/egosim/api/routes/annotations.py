@@ -40,6 +40,7 @@ from egosim.api.schemas import (
 from egosim.db.models import AnnotationEvent, AnnotationSet, Job, SessionRecord, new_id
 from egosim.errors import InputError
 from egosim.jobs.results import store_annotation_set
+from egosim.jobs.storage import StorageUnavailable
 
 log = logging.getLogger("egosim.api")
 router = APIRouter(tags=["annotations"])
@@ -218,6 +219,9 @@ def upload_coding(
                 ctx.storage.delete_coding(key)
             raise
         return coding_out(record)
+    except StorageUnavailable as exc:  # rows and files were undone above: the upload can be sent again
+        raise HTTPException(status_code=503, detail=f"coding storage unavailable, try again later: {exc}",
+                            headers={"Retry-After": "5"}) from exc
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -1,20 +1,27 @@
-"""Artifacts of a job: list, and streamed download with media type and Content-Length."""
+"""Artifacts of a job: list, and streamed download with media type, Content-Length and HTTP Range.
+
+Local storage serves the file itself (Starlette's FileResponse: Range, If-Range, ETag). Object storage streams
+it through the API from the store, with a single byte range answered as `206 Partial Content` (MCAP readers
+seek to the summary at the end first), `416` for a range past the end, and several ranges answered whole.
+"""
 
 from __future__ import annotations
 
 import re
 
-from fastapi import APIRouter, HTTPException
-from fastapi.responses import FileResponse
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse, Response, StreamingResponse
 from sqlalchemy import select
 
 from egosim.api.deps import ContextDep, DbDep, LabDep
 from egosim.api.routes.jobs import owned_job
 from egosim.api.schemas import ArtifactOut, Problem
 from egosim.db.models import Artifact
+from egosim.jobs.storage import StorageUnavailable
 
 router = APIRouter(prefix="/jobs/{job_id}/artifacts", tags=["artifacts"])
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,199}")
+_RANGE = re.compile(r"bytes=(\d*)-(\d*)")
 _ERRORS = {401: {"model": Problem}, 404: {"model": Problem}}
 
 
@@ -26,6 +33,28 @@ def list_artifacts(lab: LabDep, db: DbDep, job_id: str) -> list[ArtifactOut]:
     return [ArtifactOut.model_validate(r) for r in rows]
 
 
+def byte_range(header: str | None, size: int) -> tuple[int, int] | None | str:
+    """The (first, last) bytes one `Range: bytes=...` header asks for; None to send it all (no header, another
+    unit, several ranges, a malformed header: RFC 9110 lets a server ignore those); "unsatisfiable" for 416."""
+    if not header:
+        return None
+    match = _RANGE.fullmatch(header.strip())
+    if match is None or (not match[1] and not match[2]):
+        return None
+    if not match[1]:  # the last N bytes
+        suffix = int(match[2])
+        if suffix == 0:
+            return "unsatisfiable"
+        return max(size - suffix, 0), size - 1
+    first = int(match[1])
+    if first >= size:
+        return "unsatisfiable"
+    last = int(match[2]) if match[2] else size - 1
+    if last < first:
+        return None
+    return first, min(last, size - 1)
+
+
 @router.get(
     "/{name}",
     response_class=FileResponse,
@@ -35,15 +64,54 @@ def list_artifacts(lab: LabDep, db: DbDep, job_id: str) -> list[ArtifactOut]:
             "description": "the file, streamed",
             "content": {"application/x-mcap": {}, "application/json": {}, "application/octet-stream": {}},
         },
+        206: {"description": "the byte range asked for (`Range: bytes=first-last`)"},
+        416: {"description": "the range starts past the end of the file"},
+        503: {"model": Problem, "description": "the object store does not answer; try again later"},
     },
 )
-def download_artifact(lab: LabDep, db: DbDep, ctx: ContextDep, job_id: str, name: str) -> FileResponse:
+def download_artifact(
+    lab: LabDep, db: DbDep, ctx: ContextDep, job_id: str, name: str, request: Request = None,  # type: ignore[assignment]
+) -> Response:
+    # `request` is None when another route serves an artifact through this function (analyses): the whole file.
     job = owned_job(db, lab.id, job_id)
     # The name is looked up among the job's recorded artifacts, never used as a path on its own.
     record = db.get(Artifact, (job.id, name)) if _NAME.fullmatch(name) else None
     if record is None:
         raise HTTPException(status_code=404, detail=f"job {job.id} has no artifact {name!r}")
-    path = ctx.storage.artifact_path(job.id, record.name)
-    if not path.is_file():
+    try:
+        path = ctx.storage.local_artifact(job.id, record.name)
+        if path is not None:
+            return FileResponse(path, media_type=record.media_type, filename=record.name)
+        size = ctx.storage.artifact_size(job.id, record.name)
+    except StorageUnavailable as exc:
+        raise HTTPException(status_code=503, detail=f"artifact storage unavailable: {exc}", headers={"Retry-After": "5"}) from exc
+    if size is None:
         raise HTTPException(status_code=404, detail=f"artifact {name!r} is missing from storage")
-    return FileResponse(path, media_type=record.media_type, filename=record.name)
+    etag = f'"{record.sha256}"'
+    headers = {"Accept-Ranges": "bytes", "ETag": etag,
+               "Content-Disposition": f'attachment; filename="{record.name}"'}
+    asked = request.headers if request is not None else {}
+    wanted = byte_range(asked.get("range"), size)
+    if_range = asked.get("if-range")
+    if if_range is not None and if_range.strip() != etag:
+        wanted = None  # the client's copy changed: the whole file
+    if wanted == "unsatisfiable":
+        return Response(status_code=416, headers={**headers, "Content-Range": f"bytes */{size}"})
+    first, last = wanted if isinstance(wanted, tuple) else (0, size - 1)
+    try:
+        chunks = ctx.storage.read_artifact(job.id, record.name, first, last)
+        head = next(chunks, b"") if size else b""  # the store's first answer, before the status line is sent
+    except StorageUnavailable as exc:
+        raise HTTPException(status_code=503, detail=f"artifact storage unavailable: {exc}", headers={"Retry-After": "5"}) from exc
+    except FileNotFoundError as exc:
+        raise HTTPException(status_code=404, detail=f"artifact {name!r} is missing from storage") from exc
+
+    def body():  # noqa: ANN202 - bytes, streamed in a worker thread
+        yield head
+        yield from chunks
+
+    headers["Content-Length"] = str(max(last - first + 1, 0))
+    if isinstance(wanted, tuple):
+        headers["Content-Range"] = f"bytes {first}-{last}/{size}"
+        return StreamingResponse(body(), status_code=206, media_type=record.media_type, headers=headers)
+    return StreamingResponse(body(), media_type=record.media_type, headers=headers)

@@ -67,7 +67,7 @@ async def readyz(request: Request) -> JSONResponse:
 
     def storage() -> str:
         ctx.storage.check()
-        return "local"
+        return ctx.storage.kind  # "local" or "s3"
 
     checks = {"database": await _check(database), "broker": await _check(broker), "storage": await _check(storage)}
     ready = all(c.ok for c in checks.values())

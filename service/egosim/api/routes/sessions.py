@@ -20,6 +20,7 @@ from egosim.api.schemas import Problem, SessionCreated, SessionList, SessionOut
 from egosim.db.models import Job, SessionRecord, new_id
 from egosim.errors import InputError
 from egosim.jobs.context import JobContext
+from egosim.jobs.storage import StorageUnavailable
 
 log = logging.getLogger("egosim.api")
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -170,6 +171,9 @@ def upload_session(
                 raise
             return SessionCreated.model_validate(existing).model_copy(update={"duplicate": True})
         return SessionCreated.model_validate(record)
+    except StorageUnavailable as exc:  # nothing was recorded: the same upload can simply be sent again
+        raise HTTPException(status_code=503, detail=f"session storage unavailable, try again later: {exc}",
+                            headers={"Retry-After": "5"}) from exc
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -211,8 +215,13 @@ def delete_session(lab: LabDep, db: DbDep, ctx: ContextDep, session_id: str) -> 
     db.execute(update(Job).where(Job.session_id == record.id, Job.status.in_(("queued", "running"))).values(status="cancelled"))
     db.delete(record)
     db.commit()
-    for job_id in job_ids:
-        ctx.storage.delete_job(job_id)
-    ctx.storage.delete_codings(record.id)  # the uploaded coding files (their rows went with the session)
-    ctx.storage.delete_session(record.storage_key)
+    try:
+        for job_id in job_ids:
+            ctx.storage.delete_job(job_id)
+        ctx.storage.delete_codings(record.id)  # the uploaded coding files (their rows went with the session)
+        ctx.storage.delete_session(record.storage_key)
+    except StorageUnavailable:
+        # The rows are gone (nothing refers to the files any more); an operator removes the rest by these ids.
+        log.error("session %s deleted, but storage did not answer: remove sessions/%s.npz, codings/%s/ and "
+                  "jobs/{%s}/ from the store", record.id, record.id, record.id, ",".join(job_ids), exc_info=True)
     return Response(status_code=204)
