@@ -91,7 +91,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     _database(settings, migrate=settings.auto_migrate).dispose()  # refuse an old schema before binding the port
     mode = f"Celery via {settings.broker_url.split('@')[-1]}" if settings.broker_url else f"{settings.workers} in-process worker(s)"
     _log(f"egosim serve: database {settings.resolved_database_url.split('@')[-1]}, jobs: {mode}, data: {settings.data_dir}")
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level, server_header=False)
+    from egosim.api.http_protocol import JsonErrorH11Protocol
+
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level, server_header=False,
+                http=JsonErrorH11Protocol)
     return 0
 
 
@@ -205,7 +208,10 @@ class LocalServer:
         self.socket.bind(("127.0.0.1", 0))
         self.port = self.socket.getsockname()[1]
         self.url = f"http://127.0.0.1:{self.port}"
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on", server_header=False))
+        from egosim.api.http_protocol import JsonErrorH11Protocol
+
+        config = uvicorn.Config(app, log_level="warning", lifespan="on", server_header=False, http=JsonErrorH11Protocol)
+        self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.socket]}, daemon=True)
 
     def __enter__(self) -> LocalServer:

@@ -119,3 +119,21 @@ def test_docs_are_served_from_local_files(embedded):
         assert client.get("/docs/assets/swagger-ui.css").status_code == 200
         assert client.get("/redoc").status_code == 404
         assert client.get("/openapi.json").status_code == 200
+
+
+def test_a_request_the_http_layer_cannot_parse_gets_a_json_400(embedded):
+    """uvicorn answers these before the app sees them; egosim's protocol class makes that answer JSON too."""
+    import socket
+    from urllib.parse import urlparse
+
+    port = urlparse(embedded.url).port
+    for content_length in (b"abc", b"-5", b"1, 2"):
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as conn:
+            conn.sendall(b"POST /api/v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Length: " + content_length + b"\r\n\r\n")
+            answer = b""
+            while chunk := conn.recv(4096):
+                answer += chunk
+        head, _, body = answer.partition(b"\r\n\r\n")
+        assert head.startswith(b"HTTP/1.1 400"), answer
+        assert b"content-type: application/json" in head.lower() and b"x-content-type-options: nosniff" in head.lower()
+        assert "Content-Length" in json.loads(body)["detail"]
