@@ -7,6 +7,19 @@ Python process so its peak RSS (ru_maxrss) is its own: "upload" = `put_session` 
 rename; S3: multipart upload from the file), "download" = streaming the bytes of a published artifact with
 `read_artifact` (what GET /api/v1/jobs/{id}/artifacts/{name} does), "fetch" = `local_session` (a worker's copy
 into scratch). Peak memory: the largest RSS sampled every 2 ms during the operation, above the RSS just before.
+
+    .venv/bin/python bench/bench_storage.py --sizes-mb "" --job-repeat 3       # job overhead, S3 vs local disk
+    .venv/bin/python bench/bench_storage.py --sizes-mb "" --api-upload-mb 1500  # the whole upload through the API
+
+`--job-repeat N`: the embedded API (in this process, SQLite, in-process worker) on each backend runs the bundled
+sample (`synthetic_infant.npz`, frames 0:300, mimo, proprioception) N times, backends alternating; per run the
+job's run time (`finished_at - started_at`: fetching the session, the pipeline, publishing), the pipeline's own
+`timings.total`, and submit-to-succeeded as the client sees it; the best of N each, and the ratio S3 / local.
+`--api-upload-mb M`: `egosim serve` in a subprocess on each backend, with EGOSIM_MAX_UPLOAD_BYTES and
+EGOSIM_MAX_ARRAY_BYTES raised, gets one canonical session of about M MB (bench_upload_memory.big_session: barely
+compressible); its peak RSS (VmHWM) before and after the 201. The upload itself streams (spool in 1 MB chunks,
+multipart to the store), but the importer validates the session by loading its arrays, so this peak is the
+importer's, not the store's: compare with the `upload` rows above.
 """
 
 from __future__ import annotations
@@ -15,6 +28,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -65,11 +79,131 @@ print(json.dumps(out))
 """
 
 
+SAMPLE = Path(__file__).resolve().parents[1] / "service" / "egosim" / "samples" / "synthetic_infant.npz"
+
+
+def _backend_settings(kind: str, store, bucket: str, data_dir: Path) -> dict[str, str]:
+    """EGOSIM_* for one backend: local files under the data dir, or the bucket on the SeaweedFS."""
+    env = {"EGOSIM_DATA_DIR": str(data_dir)}
+    if kind == "s3":
+        env |= {"EGOSIM_STORAGE_URL": f"s3://{bucket}/{kind}-{uuid.uuid4().hex[:6]}", "EGOSIM_S3_ENDPOINT_URL": store.endpoint}
+    return env
+
+
+def job_overhead(store, bucket: str, tmp: Path, repeat: int) -> list[dict]:
+    """The bundled sample, frames 0:300, mimo, proprioception, as jobs of the embedded API on each backend."""
+    from datetime import datetime
+
+    import httpx
+    from egosim.api import create_app
+    from egosim.db.engine import Database
+    from egosim.db.keys import create_key
+    from egosim.server_cli import LocalServer
+    from egosim.settings import Settings
+
+    servers, keys, stack = {}, {}, []
+    for kind in ("local", "s3"):
+        env = _backend_settings(kind, store, bucket, tmp / f"job-{kind}")
+        settings = Settings(**{k.removeprefix("EGOSIM_").lower(): v for k, v in env.items()}, broker_url=None,
+                            database_url=None, workers=1, heartbeat_s=0.5)
+        local = LocalServer(create_app(settings))
+        servers[kind] = local.__enter__()
+        stack.append(local)
+        db = Database(settings.resolved_database_url)
+        with db.session() as s:
+            keys[kind] = create_key(s, f"bench-{kind}").key
+        db.dispose()
+    runs: dict[str, list[dict]] = {"local": [], "s3": []}
+    try:
+        clients = {k: httpx.Client(base_url=servers[k].url, headers={"X-API-Key": keys[k]}, timeout=120) for k in servers}
+        sessions = {}
+        for kind, client in clients.items():
+            with SAMPLE.open("rb") as fh:
+                r = client.post("/api/v1/sessions", files={"file": (SAMPLE.name, fh, "application/octet-stream")})
+            assert r.status_code == 201, r.text
+            sessions[kind] = r.json()["id"]
+        for i in range(repeat + 1):  # the first round warms imports and caches up: not counted
+            for kind, client in clients.items():
+                body = {"session_id": sessions[kind], "embodiment": "mimo", "modalities": ["proprioception"],
+                        "frames": {"start": 0, "stop": 300}}
+                t = time.perf_counter()
+                r = client.post("/api/v1/jobs", json=body)
+                assert r.status_code in (201, 202), r.text
+                job_id = r.json()["id"]
+                while (job := client.get(f"/api/v1/jobs/{job_id}").json())["status"] in ("queued", "running"):
+                    time.sleep(0.02)
+                wall = time.perf_counter() - t
+                assert job["status"] == "succeeded", job
+                run = (datetime.fromisoformat(job["finished_at"]) - datetime.fromisoformat(job["started_at"])).total_seconds()
+                report = json.loads(client.get(f"/api/v1/jobs/{job_id}/artifacts/report.json").content)
+                if i:
+                    runs[kind].append({"wall": wall, "run": run, "pipeline": report["timings"]["total"]})
+                    print(json.dumps({"job": kind, **runs[kind][-1]}), flush=True)
+        for client in clients.values():
+            client.close()
+    finally:
+        for local in reversed(stack):
+            local.__exit__(None, None, None)
+    best = {k: {m: min(r[m] for r in v) for m in ("wall", "run", "pipeline")} for k, v in runs.items()}
+    # run - pipeline per run: what the job spends outside the pipeline (the session in, the artifacts out, the
+    # claim and the bookkeeping); its median is steadier than the best totals on a busy machine
+    outside = {k: statistics.median(r["run"] - r["pipeline"] for r in v) for k, v in runs.items()}
+    rows = [{"job": k, "best_of": repeat, **{f"{m}_s": round(x, 3) for m, x in b.items()},
+             "outside_pipeline_median_s": round(outside[k], 3)} for k, b in best.items()]
+    rows.append({"job": "ratio s3/local", "run": round(best["s3"]["run"] / best["local"]["run"], 3),
+                 "wall": round(best["s3"]["wall"] / best["local"]["wall"], 3),
+                 "outside_pipeline": round(outside["s3"] / outside["local"], 2)})
+    for row in rows:
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def api_upload(store, bucket: str, tmp: Path, megabytes: float) -> list[dict]:
+    """One canonical session of about `megabytes` MB uploaded to `egosim serve` on each backend: peak RSS."""
+    import httpx
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_load import make_key, served
+    from bench_upload_memory import big_session, peak_rss_mb
+
+    path = big_session(tmp / "big.npz", megabytes)
+    size_mb = path.stat().st_size / 2**20
+    rows = []
+    try:
+        for kind in ("local", "s3"):
+            data = tmp / f"api-{kind}"
+            env = _backend_settings(kind, store, bucket, data) | {"EGOSIM_MAX_UPLOAD_BYTES": str(8 * 1024**3),
+                                                                   "EGOSIM_MAX_ARRAY_BYTES": str(8 * 1024**3)}
+            with served(env, tmp / f"serve-{kind}.log") as (url, pid):
+                key = make_key(f"sqlite:///{data / 'egosim.sqlite3'}")
+                before = peak_rss_mb(pid)
+                started = time.perf_counter()
+                with path.open("rb") as handle:
+                    r = httpx.post(f"{url}/api/v1/sessions", headers={"X-API-Key": key},
+                                   files={"file": (path.name, handle)}, timeout=1800)
+                seconds = time.perf_counter() - started
+                after = peak_rss_mb(pid)
+            if r.status_code != 201:
+                raise SystemExit(f"{kind}: HTTP {r.status_code}: {r.text[:300]}")
+            rows.append({"api_upload": kind, "file_mb": round(size_mb, 1), "frames": r.json()["frames"],
+                         "seconds": round(seconds, 1), "peak_rss_before_mb": round(before), "peak_rss_after_mb": round(after),
+                         "growth_mb": round(after - before)})
+            print(json.dumps(rows[-1]), flush=True)
+            import shutil
+
+            shutil.rmtree(data, ignore_errors=True)
+    finally:
+        path.unlink(missing_ok=True)
+    return rows
+
+
 def main() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "service"))
     parser = argparse.ArgumentParser()
     parser.add_argument("--sizes-mb", default="10,200")
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--job-repeat", type=int, default=0, help="job overhead on the bundled sample, N runs each")
+    parser.add_argument("--api-upload-mb", type=float, default=0, help="one upload of this size through `egosim serve`")
     args = parser.parse_args()
     import importlib.util
 
@@ -87,7 +221,11 @@ def main() -> None:
         store.start()
         try:
             bucket = store.new_bucket()
-            for size_mb in [int(s) for s in args.sizes_mb.split(",")]:
+            if args.job_repeat:
+                rows.extend(job_overhead(store, bucket, tmp, args.job_repeat))
+            if args.api_upload_mb:
+                rows.extend(api_upload(store, bucket, tmp, args.api_upload_mb))
+            for size_mb in [int(s) for s in args.sizes_mb.split(",") if s]:
                 size = size_mb * 1024 * 1024
                 source = tmp / f"src-{size_mb}.bin"
                 with open(source, "wb") as fh:

@@ -194,6 +194,13 @@ class Worker:
 
 
 @pytest.fixture(scope="session")
+def worker_process():
+    """`worker_process(command, env, log)`: an `egosim worker --concurrency 1` subprocess (`Worker`), for tests
+    that start workers with environments of their own (e.g. a data dir each: test_storage_cluster.py)."""
+    return Worker
+
+
+@pytest.fixture(scope="session")
 def deployed(tmp_path_factory, postgres_schema_url, redis_url, stick_plugin, serve, egosim_cli):
     from egosim.settings import Settings
 
