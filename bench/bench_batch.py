@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_faults import POSTGRES_URL, Stack  # noqa: E402 - the sibling benchmark's API + worker topology
-from egosim.testing.services import postgres_schema  # noqa: E402
+from bench_faults import POSTGRES_URL, Stack  # the sibling benchmark's API + worker topology
+from egosim.testing.services import postgres_schema
 
 REDIS_URL = os.environ.get("EGOSIM_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,7 +42,7 @@ def sessions(directory: Path, count: int, frames: int) -> list[Path]:
     return out
 
 
-def seaweedfs(folder: Path):  # noqa: ANN201 - tests/service/conftest.py's SeaweedFS, started
+def seaweedfs(folder: Path):  # tests/service/conftest.py's SeaweedFS, started
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("egosim_test_conftest", ROOT / "tests" / "service" / "conftest.py")
@@ -57,7 +57,7 @@ def seaweedfs(folder: Path):  # noqa: ANN201 - tests/service/conftest.py's Seawe
     return store
 
 
-def run(workers: int, files: list[Path], embodiment: str, root: Path, store=None) -> float:  # noqa: ANN001
+def run(workers: int, files: list[Path], embodiment: str, root: Path, store=None) -> float:
     overrides = {"storage_url": f"s3://{store.new_bucket()}/batch", "s3_endpoint_url": store.endpoint} if store else {}
     overrides["requeue_after_s"] = "600"  # the fault bench's 2 s would re-send jobs that are only waiting their turn
     with postgres_schema(POSTGRES_URL, "egosim_batch") as url, Stack(root / f"w{workers}", url, REDIS_URL, **overrides) as stack:

@@ -25,18 +25,18 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from egosim.calibration import calibrate  # noqa: E402
-from egosim.metrics import evaluate  # noqa: E402
-from egosim.plugin import Motion  # noqa: E402
-from egosim.session import Session, load_session  # noqa: E402
-from egosim_emfant.embodiment import EmfantEmbodiment  # noqa: E402
-from egosim_emfant.model import build_model  # noqa: E402
-from egosim_emfant.registration import apply_offsets  # noqa: E402
-from egosim_emfant.skin import build_skin  # noqa: E402
-from egosim_emfant.tracking import PDTracker  # noqa: E402
-from egosim_emfant.tracking_engine import EngineTracker  # noqa: E402
+import mujoco
+import numpy as np
+from egosim.calibration import calibrate
+from egosim.metrics import evaluate
+from egosim.plugin import Motion
+from egosim.session import Session, load_session
+from egosim_emfant.embodiment import EmfantEmbodiment
+from egosim_emfant.model import build_model
+from egosim_emfant.registration import apply_offsets
+from egosim_emfant.skin import build_skin
+from egosim_emfant.tracking import PDTracker
+from egosim_emfant.tracking_engine import EngineTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "service" / "egosim" / "samples"

@@ -252,7 +252,7 @@ class Stack:
         from egosim.db.models import Annotation, AnnotationSet, Artifact, Job, Report
         from sqlalchemy import func, select
 
-        def counts(db, model) -> dict[str, int]:  # noqa: ANN001
+        def counts(db, model) -> dict[str, int]:
             rows = db.execute(select(model.job_id, func.count()).where(model.job_id.in_(job_ids)).group_by(model.job_id))
             return dict(rows.all())
 

@@ -156,7 +156,7 @@ async def load(url: str, key: str, session_path: Path, embodiment: str, args: ar
         job_id = r.json()["id"]
         stop_at = time.perf_counter() + args.duration
 
-        async def timed(call, expected: int, into: list[float], kind: str) -> None:  # noqa: ANN001
+        async def timed(call, expected: int, into: list[float], kind: str) -> None:
             started = time.perf_counter()
             try:
                 r = await call()

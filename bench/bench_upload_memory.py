@@ -21,7 +21,7 @@ import httpx
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_load import make_key, served  # noqa: E402 - a sibling benchmark's server helpers
+from bench_load import make_key, served  # a sibling benchmark's server helpers
 
 BYTES_PER_FRAME = 25 * 3 * 8 + 25 * 8 + 8  # float64 positions, confidence and a timestamp
 

@@ -8,14 +8,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from egosim.bodymap import region_of, split_location  # noqa: E402
-from egosim.calibration import BodyCalibration  # noqa: E402
-from egosim_mimo.bodymap import mimo_body_map  # noqa: E402
-from egosim_mimo.model import build_model  # noqa: E402
-from egosim_mimo.touch import TouchSensors  # noqa: E402
+import matplotlib.pyplot as plt
+import mujoco
+import numpy as np
+from egosim.bodymap import region_of, split_location
+from egosim.calibration import BodyCalibration
+from egosim_mimo.bodymap import mimo_body_map
+from egosim_mimo.model import build_model
+from egosim_mimo.touch import TouchSensors
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "mimo-body-map.png"
 

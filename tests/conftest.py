@@ -10,8 +10,8 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-import pytest  # noqa: E402
-from hypothesis import settings  # noqa: E402
+import pytest
+from hypothesis import settings
 
 settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore")

@@ -19,7 +19,7 @@ def _url() -> str:
     return Settings().resolved_database_url
 
 
-def _configure(connection) -> None:  # noqa: ANN001 - an SQLAlchemy Connection
+def _configure(connection) -> None:  # an SQLAlchemy Connection
     context.configure(
         connection=connection,
         target_metadata=target_metadata,

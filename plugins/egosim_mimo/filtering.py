@@ -13,7 +13,7 @@ from __future__ import annotations
 from math import comb
 
 import numpy as np
-from egosim.cleaning import lowpass_tracks as lowpass_targets  # noqa: F401 - re-exported
+from egosim.cleaning import lowpass_tracks as lowpass_targets  # re-exported
 from egosim.cleaning import smooth_each_track
 from scipy.linalg import solveh_banded
 

@@ -14,12 +14,12 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from egosim.annotation.view import hand_in_view  # noqa: E402
-from egosim.keypoints import BODY_25  # noqa: E402
-from egosim.plausibility import still_frames  # noqa: E402
-from egosim.plugin import (  # noqa: E402
+import mujoco
+import numpy as np
+from egosim.annotation.view import hand_in_view
+from egosim.keypoints import BODY_25
+from egosim.plausibility import still_frames
+from egosim.plugin import (
     CONTACTS_TOPIC,
     HAND_VIEW_TOPIC,
     REPORTED_DISTANCE_M,
@@ -30,12 +30,12 @@ from egosim.plugin import (  # noqa: E402
 )
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
-from egosim_mimo.bodymap import mimo_body_map  # noqa: E402
-from egosim_mimo.geometry import lowest_point  # noqa: E402
-from egosim_mimo.ik import LIMIT_MARGIN  # noqa: E402
-from egosim_mimo.model import BodyModel  # noqa: E402
-from egosim_mimo.proximity import LimbGaps  # noqa: E402
-from egosim_mimo.touch import SKIN_STIFFNESS_N_PER_M, TouchSensors, contact_loads  # noqa: E402
+from egosim_mimo.bodymap import mimo_body_map
+from egosim_mimo.geometry import lowest_point
+from egosim_mimo.ik import LIMIT_MARGIN
+from egosim_mimo.model import BodyModel
+from egosim_mimo.proximity import LimbGaps
+from egosim_mimo.touch import SKIN_STIFFNESS_N_PER_M, TouchSensors, contact_loads
 
 NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 #: Sensors whose force magnitude is below this (N) are left out of /touch/active.
@@ -315,7 +315,7 @@ class Replayer:
         if problem is None:
             try:
                 return mujoco.Renderer(self.m, self.height, self.width)
-            except Exception as exc:  # noqa: BLE001 - any GL failure: say how to get rendering
+            except Exception as exc:  # any GL failure: say how to get rendering
                 problem = str(exc)
         raise InputError(
             f"vision needs offscreen OpenGL ({problem}); install EGL/Mesa (apt: libegl1 libgl1-mesa-dri) and set "

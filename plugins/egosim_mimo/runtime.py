@@ -7,21 +7,21 @@ from collections.abc import Mapping, Sequence
 from functools import partial
 from typing import Any
 
-import numpy as np  # noqa: E402
-from egosim.calibration import BodyCalibration, frames_needed  # noqa: E402
-from egosim.errors import InputError  # noqa: E402
-from egosim.keypoints import BODY_25  # noqa: E402
-from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress  # noqa: E402
-from egosim.spectrum import AUTO, NoiseEstimate, noise_cutoff_hz  # noqa: E402
-from scipy.signal import butter, sosfiltfilt  # noqa: E402
+import numpy as np
+from egosim.calibration import BodyCalibration, frames_needed
+from egosim.errors import InputError
+from egosim.keypoints import BODY_25
+from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
+from egosim.spectrum import AUTO, NoiseEstimate, noise_cutoff_hz
+from scipy.signal import butter, sosfiltfilt
 
-import egosim_mimo  # noqa: F401,E402 - sets MUJOCO_GL before mujoco is imported
-from egosim_mimo.contacts import ContactResolver  # noqa: E402
-from egosim_mimo.filtering import CONFIDENCE_POWER, smooth_targets  # noqa: E402
-from egosim_mimo.ik import KeypointIK, solve_sequence  # noqa: E402
-from egosim_mimo.joints import JOINT_SETS  # noqa: E402
-from egosim_mimo.manifest import MANIFEST  # noqa: E402
-from egosim_mimo.model import build_model  # noqa: E402
+import egosim_mimo  # noqa: F401 - sets MUJOCO_GL before mujoco is imported
+from egosim_mimo.contacts import ContactResolver
+from egosim_mimo.filtering import CONFIDENCE_POWER, smooth_targets
+from egosim_mimo.ik import KeypointIK, solve_sequence
+from egosim_mimo.joints import JOINT_SETS
+from egosim_mimo.manifest import MANIFEST
+from egosim_mimo.model import build_model
 
 #: `resolve_contacts`: overlap left between body parts (0.3 mm: a light touch through the 10 N/mm skin).
 CONTACT_OVERLAP_M = 3e-4

@@ -173,7 +173,7 @@ def run_batch(
         started = time.perf_counter()
         try:
             session = read_input(path, fps=fps, age_months=age_months)
-        except Exception as exc:  # noqa: BLE001 - an unreadable file is a failed row, never the end of the batch
+        except Exception as exc:  # an unreadable file is a failed row, never the end of the batch
             reason = one_line(exc if isinstance(exc, EgosimError) else f"internal error: {type(exc).__name__}: {exc}")
             for e in todo:
                 done(BatchJobResult(name, e, "failed", error=reason))
@@ -188,7 +188,7 @@ def run_batch(
             try:
                 report = run_retarget(session, e, folders[e], modalities=modalities, options=options,
                                       age_months=age_months, progress=step, import_seconds=import_seconds)
-            except Exception as exc:  # noqa: BLE001 - one failed job does not stop the others
+            except Exception as exc:  # one failed job does not stop the others
                 reason = exc if isinstance(exc, EgosimError) else f"internal error: {type(exc).__name__}: {exc}"
                 done(BatchJobResult(name, e, "failed", error=one_line(reason)))
             else:
@@ -202,7 +202,7 @@ def run_batch(
     return {"jobs": len(results), "succeeded": succeeded, "failed": len(results) - succeeded, "summary": str(summary)}
 
 
-def cmd_batch(args) -> int:  # noqa: ANN001 - an argparse.Namespace
+def cmd_batch(args) -> int:  # an argparse.Namespace
     """`egosim batch`: the JSON line last on stdout; exit 0 when the batch ran (failed jobs are rows of the
     summary, with their reason), 2 when it could not start (no such folder, unknown embodiment or option)."""
     from egosim.cli import parse_option_pairs, print_json, progress_printer
@@ -224,7 +224,7 @@ def cmd_batch(args) -> int:  # noqa: ANN001 - an argparse.Namespace
     return 0
 
 
-def add_parser(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def add_parser(sub) -> None:  # argparse's subparsers action
     p = sub.add_parser("batch", help="a folder of sessions on several embodiments; DIR/<session>/<embodiment>/ + summary.csv")
     p.add_argument("input_dir", help="folder of session files (any importable format, mixed)")
     p.add_argument("--embodiments", required=True, help="comma list of plugin names, e.g. mimo,emfant,pycub")

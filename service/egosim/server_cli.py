@@ -65,7 +65,7 @@ def _settings(**overrides: Any) -> Settings:
     return Settings(**overrides)
 
 
-def _database(settings: Settings, *, migrate: bool):  # noqa: ANN202
+def _database(settings: Settings, *, migrate: bool):
     from egosim.db.engine import Database
     from egosim.db.migrate import SchemaError, ensure_schema
 

@@ -98,7 +98,7 @@ class McapSink:
         pipeline's own checks of what a plugin wrote (the vestibular stream for `egosim.plausibility`)."""
         self.path = Path(path)
         self.kept: dict[str, list[tuple[int, Mapping[str, Any]]]] = {t: [] for t in keep}
-        self._fh: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._fh: BinaryIO = open(self.path, "wb")  # closed in close()
         self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="egosim")
         self._schemas: dict[str, int] = {}

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import pytest
+from egosim.testing.services import unavailable
 
 SHARED = Path(os.environ.get("EGOSIM_SHARED", Path(__file__).resolve().parents[2] / ".." / "shared")).resolve()
 EXPORTS = SHARED / "data" / "touchcoder_exports"
@@ -14,9 +15,9 @@ EXPORTS = SHARED / "data" / "touchcoder_exports"
 
 @pytest.fixture(scope="session")
 def exports() -> Path:
-    """../shared/data/touchcoder_exports, or skip."""
+    """../shared/data/touchcoder_exports, or skip (a failure under EGOSIM_REQUIRE_SERVICES=1, as in CI)."""
     if not EXPORTS.is_dir():
-        pytest.skip(f"real TinyTouch codings not found at {EXPORTS} (set EGOSIM_SHARED to the shared folder)")
+        unavailable(f"real TinyTouch codings not found at {EXPORTS} (set EGOSIM_SHARED to the shared folder)")
     return EXPORTS
 
 

@@ -17,7 +17,7 @@ from egosim.testing.motions import supine_motion
 class Shrunk(Embodiment):
     """Follows the targets exactly but at half size about MidHip (like a robot that cannot be resized)."""
 
-    manifest = Manifest(name="shrunk", version="1.0", runtime="x:y", modalities=("proprioception",),
+    manifest = Manifest(name="shrunk", version="1.0", runtime="egosim_test_shrunk:Shrunk", modalities=("proprioception",),
                         resizable=False, default_options={"gain": 1.0})
 
     def retarget(self, motion, progress=lambda f, m="": None):
@@ -36,9 +36,18 @@ class Shrunk(Embodiment):
 
 @pytest.fixture
 def shrunk(monkeypatch):
-    info = registry.PluginInfo("shrunk", "ok", Shrunk.manifest)
-    monkeypatch.setattr(registry, "get", lambda name: info if name == "shrunk" else (_ for _ in ()).throw(InputError("unknown embodiment; available: shrunk")))
-    monkeypatch.setattr(registry, "load", lambda name: Shrunk)
+    """`shrunk` as the only plugin the registry discovers; the registry's own `get` and `load` find it (its
+    runtime module is this test's class, put where `import egosim_test_shrunk` finds it)."""
+    import sys
+    import types
+
+    module = types.ModuleType("egosim_test_shrunk")
+    module.Shrunk = Shrunk
+    monkeypatch.setitem(sys.modules, "egosim_test_shrunk", module)
+    monkeypatch.setattr(registry, "discover", lambda: (registry.PluginInfo("shrunk", "ok", Shrunk.manifest),))
+    assert registry.load("shrunk") is Shrunk
+    with pytest.raises(InputError, match="unknown embodiment 'nope'; available: shrunk"):
+        registry.get("nope")
 
 
 def test_report_and_streams(shrunk, tmp_path):

@@ -110,7 +110,7 @@ def redis_url() -> str:
 
     try:
         redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         unavailable(f"Redis not reachable at {REDIS_URL} ({type(exc).__name__}); set EGOSIM_TEST_REDIS_URL")
     return REDIS_URL
 
@@ -314,12 +314,12 @@ class SeaweedFS:
                 client.delete_object(Bucket=bucket, Key="probe")
                 client.delete_bucket(Bucket=bucket)
                 return
-            except Exception:  # noqa: BLE001 - not ready yet
+            except Exception:  # not ready yet
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.3)
 
-    def client(self):  # noqa: ANN201 - a boto3 S3 client
+    def client(self):  # a boto3 S3 client
         import boto3
         from botocore.config import Config
 

@@ -70,7 +70,7 @@ def pinned_pipeline(monkeypatch):
     real = pipeline.run_retarget
     received: dict[str, object] = {}
 
-    def run(session, embodiment, out_dir, *, coding=None, **kwargs):  # noqa: ANN001, ANN202
+    def run(session, embodiment, out_dir, *, coding=None, **kwargs):
         report = real(session, embodiment, out_dir, **kwargs)
         received[str(Path(out_dir).name).split(".")[0]] = coding
         annotations = {"self_touch": {"episodes": {}}, "hand_regard": {"episodes": 1}, "episodes": DETECTED,
@@ -85,7 +85,7 @@ def pinned_pipeline(monkeypatch):
     return received
 
 
-def post_coding(client, session_id: str, *files: tuple[str, bytes], **fields):  # noqa: ANN001, ANN201
+def post_coding(client, session_id: str, *files: tuple[str, bytes], **fields):
     return client.post(f"/api/v1/sessions/{session_id}/codings",
                        files=[("files", (name, data, "text/csv")) for name, data in files],
                        data={k: str(v) for k, v in fields.items()})
@@ -225,7 +225,7 @@ def test_a_job_gets_the_coding_and_its_detected_events_are_rows(server, fresh_se
         assert first["locations"] == ["5L", "6L"] and first["location"] == "5L" and first["region"] == "torso"
         assert first["data"] == {"peak_force_n": 1.5} and first["source"] == "detected" and first["job_id"] == job["id"]
 
-        def query(**params):  # noqa: ANN003, ANN202
+        def query(**params):
             r = client.get(f"/api/v1/jobs/{job['id']}/annotations", params=params)
             assert r.status_code == 200, r.text
             return [(e["limb"], e["onset_s"]) for e in r.json()["data"]]
@@ -309,11 +309,12 @@ def test_a_real_embodiment_compares_with_the_coding(server, fresh_session, wait_
     """MiMo detects self-touch from its own contacts: the report's episodes are the rows, its comparison is served."""
     from egosim import registry
     from egosim.errors import EgosimError
+    from egosim.testing.services import unavailable
 
     try:
         registry.load("mimo")
     except EgosimError as exc:
-        pytest.skip(f"the mimo plugin is not usable here: {exc}")
+        unavailable(f"the mimo plugin is not usable here: {exc}")
     sid = fresh_session()
     with server.client() as client:
         coding = post_coding(client, sid, ("coding.csv", CODING)).json()

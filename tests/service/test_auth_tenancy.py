@@ -121,9 +121,9 @@ def test_revoked_key_is_401(embedded):
 
 @pytest.mark.parametrize(("method", "path"), [r for r in ROUTES if "{" in r[1]])
 def test_other_labs_ids_are_404(embedded, lab_a_objects, method, path):
+    # (a job or batch on another lab's session, routes without an id in the path, is in the test below)
     with embedded.client("b") as client:
-        kwargs = {"json": {"session_id": lab_a_objects["session_id"], "embodiment": "stick"}} if method == "POST" and path == "/api/v1/jobs" else {}
-        r = client.request(method, _fill(path, lab_a_objects), **kwargs)
+        r = client.request(method, _fill(path, lab_a_objects))
     assert r.status_code == 404, (method, path, r.status_code, r.text)
     with embedded.client("a") as client:  # and the owner still sees it (the 404 was about tenancy)
         if method == "GET":

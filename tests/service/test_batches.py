@@ -207,7 +207,7 @@ def test_fan_out_corrupt_session_resume_and_summary(server, sessions, upload_fil
         assert r.status_code == 404 and ids[0] in r.json()["detail"]
 
 
-def test_cancel_and_retry(sqlite_server, sessions, upload_file, tmp_path):
+def test_cancel_and_retry(sqlite_server, sessions, upload_file, wait_job, tmp_path):
     release = tmp_path / "release"
     with sqlite_server.client() as client:
         sid = upload_file(client, sessions["a"]).json()["id"]
@@ -223,8 +223,13 @@ def test_cancel_and_retry(sqlite_server, sessions, upload_file, tmp_path):
         assert r.status_code == 200 and r.json()["status"] == "cancelled" and r.json()["counts"]["cancelled"] == 2, r.text
         assert r.json()["cancelled_at"]
         assert client.post(f"/api/v1/batches/{batch_id}/cancel").status_code == 200  # twice is fine
-        time.sleep(1.0)  # the held run sees the cancel at its next progress step and stops
-        assert client.get(f"/api/v1/batches/{batch_id}").json()["counts"]["cancelled"] == 2
+        # The held run sees the cancel at its next progress step and stops. The server has one worker, so a job
+        # sent now runs only once that run has really stopped: after it, nothing of the batch may have moved.
+        assert sqlite_server.settings.workers == 1
+        probe = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "stick", "frames": {"start": 0, "stop": 5}})
+        assert wait_job(client, probe.json()["id"])["status"] == "succeeded"
+        batch = client.get(f"/api/v1/batches/{batch_id}").json()
+        assert batch["status"] == "cancelled" and batch["counts"]["cancelled"] == 2, batch
         release.write_text("go")
         r = client.post(f"/api/v1/batches/{batch_id}/retry")
         assert r.status_code == 202 and r.json()["requeued"] == 2 and r.json().get("cancelled_at") is None, r.text

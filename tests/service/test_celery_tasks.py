@@ -26,10 +26,19 @@ def test_transient_faults_are_retried_then_given_up(app, monkeypatch):
         raise OperationalError("SELECT 1", {}, ConnectionError("database restarting"))
 
     monkeypatch.setattr(tasks, "run_job", flaky)
-    monkeypatch.setattr("time.sleep", lambda s: None)
-    result = app.tasks[RETARGET_TASK].apply(args=["a" * 32])
+    task = app.tasks[RETARGET_TASK]
+    countdowns = []
+    retry = task.retry
+
+    def spy(*args, **kwargs):  # the backoff each retry asks for (an eager `apply` retries at once, never sleeps)
+        countdowns.append(kwargs.get("countdown"))
+        return retry(*args, **kwargs)
+
+    monkeypatch.setattr(task, "retry", spy)
+    result = task.apply(args=["a" * 32])
     assert result.failed() and isinstance(result.result, OperationalError)
-    assert len(calls) == 1 + app.tasks[RETARGET_TASK].max_retries
+    assert task.max_retries >= 1 and len(calls) == 1 + task.max_retries
+    assert countdowns == [min(2**n, 30) for n in range(len(calls))]  # (the last one gives up: max_retries)
 
 
 def test_job_failures_are_not_retried(app, monkeypatch):

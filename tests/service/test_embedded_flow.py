@@ -8,15 +8,16 @@ from mcap.reader import make_reader
 from sqlalchemy import select
 
 
-def test_upload_job_download(embedded, session_file, stick_plugin, wait_job, upload_file, tmp_path):
+def test_upload_job_download(embedded, new_session_file, stick_plugin, wait_job, upload_file, tmp_path):
+    path = new_session_file(60, seed=12)  # a file of this test's own: its first upload is new whatever ran before
     with embedded.client() as client:
-        r = upload_file(client, session_file, age_months=8, name="supine test")
+        r = upload_file(client, path, age_months=8, name="supine test")
         assert r.status_code == 201, r.text
         session = r.json()
         assert session["frames"] == 60 and session["keypoints"] == 25 and session["fps"] == 30.0
         assert session["duplicate"] is False
 
-        again = upload_file(client, session_file, age_months=8, name="supine test")
+        again = upload_file(client, path, age_months=8, name="supine test")
         assert again.status_code == 201 and again.json()["id"] == session["id"] and again.json()["duplicate"] is True
 
         r = client.post("/api/v1/jobs", json={"session_id": session["id"], "embodiment": stick_plugin})
@@ -96,11 +97,17 @@ def test_job_validation_and_cancel(embedded, session_file, stick_plugin, wait_jo
         r = client.post(f"/api/v1/jobs/{job_id}/cancel")
         assert r.status_code == 200 and r.json()["status"] == "cancelled"
         assert client.post(f"/api/v1/jobs/{job_id}/cancel").status_code == 200  # idempotent
-        assert client.get(f"/api/v1/jobs/{job_id}/artifacts").json() == []
 
+        # The server has one worker: the next job runs only once the cancelled run has really stopped, so the
+        # checks after it see what the cancelled run left behind (not a run still held).
+        assert embedded.settings.workers == 1
         done = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin, "frames": {"start": 0, "stop": 20}})
         job = wait_job(client, done.json()["id"])
         assert job["status"] == "succeeded" and job["report"]["frames"] == 20
+        cancelled = client.get(f"/api/v1/jobs/{job_id}").json()
+        assert cancelled["status"] == "cancelled" and cancelled["progress"] < 1.0, cancelled
+        assert client.get(f"/api/v1/jobs/{job_id}/artifacts").json() == []
+        assert not (embedded.settings.artifacts_dir / "jobs" / job_id).exists()
         r = client.post(f"/api/v1/jobs/{job['id']}/cancel")
         assert r.status_code == 409 and "succeeded" in r.json()["detail"]
 
@@ -144,14 +151,14 @@ def test_health_and_readiness(embedded):
 
 def test_a_builtin_plugin_runs_the_same_way(embedded, session_file, wait_job, upload_file):
     """One real job with the built-in MiMo embodiment (a short slice, proprioception only, to stay quick)."""
-    import pytest
     from egosim import registry
     from egosim.errors import EgosimError
+    from egosim.testing.services import unavailable
 
     try:
         registry.load("mimo")
     except EgosimError as exc:
-        pytest.skip(f"the mimo plugin is not usable here: {exc}")
+        unavailable(f"the mimo plugin is not usable here: {exc}")
     with embedded.client() as client:
         sid = upload_file(client, session_file).json()["id"]
         r = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": "mimo", "modalities": ["proprioception"],

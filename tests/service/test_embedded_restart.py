@@ -34,6 +34,7 @@ def test_killed_server_reruns_its_job(tmp_path, egosim_cli, stick_plugin, new_se
     env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | {
         "EGOSIM_DATA_DIR": str(tmp_path / "data"), "EGOSIM_HEARTBEAT_S": "0.5", "EGOSIM_STALE_AFTER_S": "2"}
     created = subprocess.run([*egosim_cli, "keys", "create", "--lab", "crash-lab"], env=env, capture_output=True, text=True)
+    assert created.returncode == 0, created.stderr
     key = created.stdout.strip().splitlines()[-1]
     port = free_port()
     release = tmp_path / "release"  # the replay holds half-way until this exists: killed mid-run on any machine
@@ -44,9 +45,12 @@ def test_killed_server_reruns_its_job(tmp_path, egosim_cli, stick_plugin, new_se
                 sid = upload_file(client, new_session_file(120, seed=8)).json()["id"]
                 job_id = client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin,
                                                            "options": {"hold_until": str(release)}}).json()["id"]
+                deadline = time.monotonic() + 60
                 while (job := client.get(f"/api/v1/jobs/{job_id}").json())["progress"] < 0.5:
                     assert job["status"] in ("queued", "running"), job
+                    assert time.monotonic() < deadline, f"the job never reached its hold half-way: {job}"
                     time.sleep(0.05)
+                assert job["status"] == "running" and job["attempts"] == 1, job  # held there, not finished
         finally:
             os.killpg(first.pid, signal.SIGKILL)
             first.wait(timeout=10)

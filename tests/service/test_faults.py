@@ -19,6 +19,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import pytest
+from egosim.testing.services import unavailable
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -112,7 +113,7 @@ def _run(scenario, *args, **kwargs) -> dict:
     try:
         return scenario(*args, **kwargs)
     except faults.Unavailable as exc:
-        pytest.skip(str(exc))
+        unavailable(str(exc))
 
 
 def test_redis_restart_loses_no_job(tmp_path, database_url, stick_plugin):

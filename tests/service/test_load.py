@@ -106,7 +106,7 @@ async def _wave(url: str, key: str) -> tuple[list[int | str], list[int | str], l
     return statuses, health, busy
 
 
-def _check_waves(server) -> None:  # noqa: ANN001
+def _check_waves(server) -> None:
     for _ in range(2):  # the issue saw the second wave fail worse than the first
         statuses, health, busy = asyncio.run(_wave(server.url, server.keys["a"]))
         assert len(statuses) == CONCURRENCY
@@ -161,7 +161,7 @@ def test_backpressure_admits_queues_and_refuses():
         release = asyncio.Event()
         entered = 0
 
-        async def app(scope, receive, send):  # noqa: ANN001, ANN202
+        async def app(scope, receive, send):
             nonlocal entered
             entered += 1
             if scope["path"] != "/healthz":
@@ -174,10 +174,10 @@ def test_backpressure_admits_queues_and_refuses():
         async def call(path: str) -> tuple[int, dict[bytes, bytes]]:
             sent: list[dict] = []
 
-            async def send(msg):  # noqa: ANN001, ANN202
+            async def send(msg):
                 sent.append(msg)
 
-            async def receive():  # noqa: ANN202
+            async def receive():
                 return {"type": "http.request", "body": b""}
 
             await mw({"type": "http", "path": path, "method": "GET", "headers": []}, receive, send)

@@ -12,15 +12,20 @@ from pathlib import Path
 
 import pytest
 
-schemathesis = pytest.importorskip("schemathesis", reason="pip install schemathesis (in the test extra)")
-from hypothesis import HealthCheck, settings  # noqa: E402
-from schemathesis.checks import not_a_server_error  # noqa: E402
-from schemathesis.specs.openapi.checks import (  # noqa: E402
-    content_type_conformance,
-    response_headers_conformance,
-    response_schema_conformance,
-    status_code_conformance,
-)
+try:  # in the test extra: only a bare install lacks it, and CI (EGOSIM_REQUIRE_SERVICES=1) must run this module
+    import schemathesis
+    from hypothesis import HealthCheck, settings
+    from schemathesis.checks import not_a_server_error
+    from schemathesis.specs.openapi.checks import (
+        content_type_conformance,
+        response_headers_conformance,
+        response_schema_conformance,
+        status_code_conformance,
+    )
+except ImportError as exc:
+    if os.environ.get("EGOSIM_REQUIRE_SERVICES"):
+        raise
+    pytest.skip(f"pip install schemathesis (in the test extra): {exc}", allow_module_level=True)
 
 SPEC = Path(__file__).resolve().parents[2] / "openapi.json"
 schema = schemathesis.openapi.from_path(str(SPEC))
@@ -38,7 +43,7 @@ def real_objects(request):
     """Per backend: a session and a job of lab "a" (the job has finished on the embedded backend)."""
     made: dict[str, dict[str, str]] = {}
 
-    def get(backend: str, server) -> dict[str, str]:  # noqa: ANN001
+    def get(backend: str, server) -> dict[str, str]:
         if backend not in made:
             session_file = request.getfixturevalue("session_file")
             upload = request.getfixturevalue("upload_file")

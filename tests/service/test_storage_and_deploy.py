@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from egosim.jobs.storage import LocalStorage, media_type
+from egosim.testing.services import unavailable
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -40,7 +41,10 @@ def test_commit_is_all_or_nothing_and_repeatable(tmp_path):
 
 
 def test_compose_has_the_topology_with_health_checks():
-    yaml = pytest.importorskip("yaml")
+    try:
+        import yaml
+    except ImportError:
+        unavailable("PyYAML is not installed (schemathesis, in the test extra, brings it): pip install pyyaml")
     compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     services = compose["services"]
     assert {"api", "worker", "redis", "postgres"} <= set(services)

@@ -114,7 +114,7 @@ def test_concurrent_writers(backend, tmp_path):
             spool = storage.upload_dir / f"s{i}.npz"
             spool.write_bytes(bytes([i]) * 300_000)
             storage.put_session(ids[i], spool)
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:
             errors.append(exc)
 
     threads = [threading.Thread(target=put, args=(i,)) for i in range(len(ids))]
@@ -137,7 +137,7 @@ def test_concurrent_writers(backend, tmp_path):
             barrier.wait()
             storage.stage_job(job_id, workspace)
             storage.commit_job(job_id, workspace)
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:
             errors.append(exc)
 
     threads = [threading.Thread(target=publish, args=(j,)) for j in jobs]

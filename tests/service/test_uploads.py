@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import socket
-import time
 from urllib.parse import urlparse
 
 import httpx
@@ -45,22 +44,29 @@ def test_oversize_upload_with_content_length_is_413(embedded):
 
 def test_chunked_oversize_upload_is_413_while_streaming(embedded):
     boundary = "egosimboundary"
+    chunk, chunks = 256 * 1024, 256  # 64 MiB: far past the limit, and past what the sockets' buffers can hold
     sent = {"bytes": 0}
 
     def body():
         yield _multipart_head(boundary)
-        for _ in range(64):  # up to 16 MiB, well past the limit; the server stops us early
-            sent["bytes"] += 256 * 1024
-            yield b"\0" * (256 * 1024)
+        for _ in range(chunks):
+            sent["bytes"] += chunk
+            yield b"\0" * chunk
         yield f"\r\n--{boundary}--\r\n".encode()
 
+    with embedded.client() as client:
+        before = client.get("/api/v1/sessions").json()["count"]
     headers = {"Content-Type": f"multipart/form-data; boundary={boundary}", "X-API-Key": embedded.keys["a"]}
     try:
         r = httpx.post(f"{embedded.url}/api/v1/sessions", content=body(), headers=headers, timeout=30)
     except (httpx.WriteError, httpx.RemoteProtocolError, httpx.ReadError):
-        return  # the server closed the connection mid-upload: also a refusal, before reading it all
-    assert r.status_code == 413, r.text
-    assert r.json()["detail"]
+        # the server closed the connection mid-upload: a refusal too, and it came before the body was all sent
+        assert sent["bytes"] < chunk * chunks, f"the server read all {sent['bytes']} bytes before refusing"
+    else:
+        assert r.status_code == 413, r.text
+        assert "limit" in r.json()["detail"]
+    with embedded.client() as client:
+        assert client.get("/api/v1/sessions").json()["count"] == before  # nothing of it was kept
 
 
 def test_files_that_are_not_sessions_are_4xx(embedded, tmp_path, upload_file):
@@ -81,10 +87,19 @@ def test_files_that_are_not_sessions_are_4xx(embedded, tmp_path, upload_file):
         assert r.status_code == 422
 
 
-def test_server_keeps_serving_after_refusals(embedded, session_file, upload_file):
-    time.sleep(0.1)
+def test_server_keeps_serving_after_refusals(embedded, new_session_file, tmp_path, upload_file):
+    """Refusals of each kind (too big, not a session, no key), then an upload on the same server succeeds."""
+    notes = tmp_path / "notes.txt"
+    notes.write_bytes(b"not motion data\n")
     with embedded.client() as client:
-        assert upload_file(client, session_file).status_code == 201
+        r = client.post("/api/v1/sessions", files={"file": ("big.npz", b"\0" * (LIMIT + 1), "application/octet-stream")})
+        assert r.status_code == 413, r.text
+        assert upload_file(client, notes).status_code == 422
+    with embedded.client(lab=None) as anonymous:
+        assert upload_file(anonymous, notes).status_code == 401
+    with embedded.client() as client:
+        r = upload_file(client, new_session_file(20, seed=21))
+        assert r.status_code == 201 and r.json()["frames"] == 20, r.text
 
 
 def test_anonymous_upload_is_refused_before_the_body_is_read(embedded):

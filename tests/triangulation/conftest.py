@@ -1,4 +1,4 @@
-"""Shared fixtures: the Pose2Sim demo session (from ../shared, skipped when absent) and synthetic camera rigs."""
+"""Shared fixtures: the Pose2Sim demo session (from ../shared; skipped when absent, a failure in CI) and synthetic camera rigs."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from egosim.testing.services import unavailable
 from egosim.triangulation import Camera
 from egosim.triangulation.synthetic import ring_rig
 
@@ -18,18 +19,18 @@ TRIAL = DEMO / "S00_P00_SingleParticipant" / "S00_P00_T01_BalancingTrial"
 @pytest.fixture(scope="session")
 def demo() -> Path:
     if not (TRIAL / "pose").is_dir():
-        pytest.skip(f"the Pose2Sim demo is not at {DEMO} (set EGOSIM_SHARED to the shared data folder)")
+        unavailable(f"the Pose2Sim demo is not at {DEMO} (set EGOSIM_SHARED to the shared data folder)")
     return DEMO
 
 
 @pytest.fixture(scope="session")
 def shared_data():
-    """shared_data("rel/path") -> that path under ../shared/data, or skip the test that needs it."""
+    """shared_data("rel/path") -> that path under ../shared/data, or skip the test that needs it (fail in CI)."""
 
     def find(rel: str) -> Path:
         p = SHARED / "data" / rel
         if not p.exists():
-            pytest.skip(f"shared data {rel} not found under {SHARED / 'data'} (set EGOSIM_SHARED)")
+            unavailable(f"shared data {rel} not found under {SHARED / 'data'} (set EGOSIM_SHARED)")
         return p
 
     return find

@@ -11,7 +11,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 
-def _sqlite_pragmas(dbapi_connection, _record) -> None:  # noqa: ANN001 - DB-API objects
+def _sqlite_pragmas(dbapi_connection, _record) -> None:  # DB-API objects
     cursor = dbapi_connection.cursor()
     # WAL lets the API read while a worker writes; foreign keys make cascades real; busy_timeout waits for locks.
     cursor.execute("PRAGMA journal_mode=WAL")

@@ -60,7 +60,7 @@ class InProcessPool:
             except TRANSIENT:
                 log.warning("transient fault in the job pool; retrying shortly", exc_info=True)
                 self._stop.wait(self.poll_s)
-            except Exception:  # noqa: BLE001 - a pool thread must survive anything a job does
+            except Exception:  # a pool thread must survive anything a job does
                 log.exception("unexpected error in the job pool")
                 self._stop.wait(self.poll_s)
 
@@ -68,5 +68,5 @@ class InProcessPool:
         while not self._stop.wait(self.ctx.settings.stale_after_s / 2):
             try:
                 recover_stale(self.ctx)
-            except Exception:  # noqa: BLE001
+            except Exception:
                 log.warning("job recovery pass failed", exc_info=True)

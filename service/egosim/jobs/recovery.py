@@ -95,7 +95,7 @@ def _send_all(ctx: JobContext, job_ids: list[str], send: Send) -> list[str]:
     for i, job_id in enumerate(job_ids):
         try:
             send(job_id)
-        except Exception as exc:  # noqa: BLE001 - the broker is down: the reconciler's next pass retries
+        except Exception as exc:  # the broker is down: the reconciler's next pass retries
             log.warning("cannot send job %s to the broker (%s: %s); retrying on the next pass", job_id, type(exc).__name__, exc)
             back = utcnow() - timedelta(seconds=ctx.settings.requeue_after_s + 1)
             with ctx.db.session() as db:
@@ -133,7 +133,7 @@ class Reconciler:
                 reconcile(self.ctx, self.send)
             except DBAPIError as exc:  # the database briefly unreachable (a restart): one line, not a traceback
                 log.warning("job reconciliation pass failed (database: %s); retrying", str(exc.orig or exc).splitlines()[0])
-            except Exception:  # noqa: BLE001 - the reconciler must keep running
+            except Exception:  # the reconciler must keep running
                 log.warning("job reconciliation pass failed; retrying", exc_info=True)
             if self._stop.wait(self.ctx.settings.resolved_reconcile_every_s):
                 return

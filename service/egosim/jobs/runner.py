@@ -79,7 +79,7 @@ def claim(ctx: JobContext, job_id: str) -> int | None:
         return db.scalar(select(Job.attempts).where(Job.id == job_id))
 
 
-def _owned(job_id: str, attempt: int):  # noqa: ANN202 - an SQL expression
+def _owned(job_id: str, attempt: int):  # an SQL expression
     return and_(Job.id == job_id, Job.attempts == attempt, Job.status == "running")
 
 
@@ -176,7 +176,7 @@ def run_job(ctx: JobContext, job_id: str, shutdown: threading.Event | None = Non
     except EgosimError as exc:  # bad input, a plugin that cannot load or run: the message says what to fix
         _finish(ctx, job_id, attempt, status="failed", error=str(exc)[:4000], duration_s=_duration(started))
         return "failed"
-    except Exception as exc:  # noqa: BLE001 - the job records every failure; it must never stay "running"
+    except Exception as exc:  # the job records every failure; it must never stay "running"
         if type(exc).__name__ == "SoftTimeLimitExceeded":
             error = f"time limit: ran past the soft time limit of {ctx.settings.job_soft_time_limit_s} s"
         elif (full := no_space(exc)) is not None:
@@ -214,7 +214,7 @@ def _release(ctx: JobContext, job_id: str, attempt: int, message: str, keep_atte
         log.warning("job %s: could not release it (database unreachable); recovery will re-queue it", job_id)
 
 
-def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, Any]:  # noqa: ANN001
+def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, Any]:
     from egosim import registry
     from egosim.pipeline import run_retarget
     from egosim.session import load_session
@@ -264,7 +264,7 @@ def json_safe(value: Any) -> Any:
     return value
 
 
-def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[str, Any], duration: float) -> str:  # noqa: ANN001
+def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[str, Any], duration: float) -> str:
     files = describe_files(workspace)
     report = json_safe(report)
     # Object storage uploads the files here, outside the transaction (unpublished until commit_job below).

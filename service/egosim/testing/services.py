@@ -65,7 +65,7 @@ def postgres_schema(base_url: str, prefix: str) -> Iterator[str]:
     try:
         with engine.connect() as conn:
             conn.execute(sa.text("SELECT 1"))
-    except Exception as exc:  # noqa: BLE001 - any driver or network error means "not there"
+    except Exception as exc:  # any driver or network error means "not there"
         engine.dispose()
         raise ServiceUnavailable(f"PostgreSQL not reachable at {base_url} ({type(exc).__name__})") from exc
     schema = f"{prefix}_{uuid.uuid4().hex[:12]}"

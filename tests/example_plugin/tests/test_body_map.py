@@ -1,8 +1,14 @@
 """The example plugin's body map: every front location on some bone, cut where the bone's length says."""
 
+import importlib.util
+import os
+
 import pytest
 
-pytest.importorskip("egosim_example_stick", reason="pip install -e tests/example_plugin")
+if importlib.util.find_spec("egosim_example_stick") is None:  # the setup command installs it; CI must run this
+    if os.environ.get("EGOSIM_REQUIRE_SERVICES"):
+        pytest.fail("the example plugin is not installed: pip install -e tests/example_plugin", pytrace=False)
+    pytest.skip("pip install -e tests/example_plugin", allow_module_level=True)
 
 
 def test_bones_carry_the_locations():

@@ -11,6 +11,7 @@ from egosim.errors import InputError
 from egosim.metrics import evaluate
 from egosim.plugin import Motion
 from egosim.session import Session, Subject
+from egosim.testing.services import unavailable
 from egosim_emfant.demo_motion import demo_session, posed_session
 from egosim_emfant.embodiment import EmfantEmbodiment
 
@@ -146,7 +147,7 @@ def test_eyes_render_and_options_are_checked(demo):
     sink = RecordingSink()
     details = body.replay(r, ["vision"], sink)
     if isinstance(details.get("vision"), str):
-        pytest.skip(details["vision"])  # no OpenGL on this machine: the plugin says so instead of failing
+        unavailable(details["vision"])  # no OpenGL on this machine: the plugin says so instead of failing (CI: fail)
     left, right = sink.messages["/vision/left"], sink.messages["/vision/right"]
     assert len(left) == len(right) == session.n_frames
     img = left[-1][1]

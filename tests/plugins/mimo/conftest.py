@@ -8,8 +8,8 @@ import os
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-import pytest  # noqa: E402
-from egosim.calibration import BodyCalibration  # noqa: E402
+import pytest
+from egosim.calibration import BodyCalibration
 
 
 @pytest.fixture(scope="module")

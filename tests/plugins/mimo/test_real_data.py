@@ -8,6 +8,7 @@ from __future__ import annotations
 import pytest
 from egosim.pipeline import run_retarget
 from egosim.testing.real_data import CAPTURES
+from egosim.testing.services import unavailable
 
 #: capture -> (position MAE bound mm, orientation MAE bound °, bound on the mean residual above the fit floor
 #: mm); measured 2.4/0.70/2.4, 0.5/0.06/0.3, 1.9/0.11/1.5, 2.7/0.39/1.5, 18.7/1.33/5.5 (first 300 frames,
@@ -27,7 +28,7 @@ BY_NAME = {c.name: c for c in CAPTURES}
 def test_mimo_fits_real_captures_as_measured(name, tmp_path):
     capture = BY_NAME[name]
     if not capture.available():
-        pytest.skip(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
+        unavailable(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
     session = capture.load().slice(0, 300)
     report = run_retarget(session, "mimo", tmp_path, modalities=["proprioception"], age_months=24.0)
     position, orientation, above_floor = BOUNDS[name]
@@ -65,7 +66,7 @@ def test_mimo_fits_single_real_frames_calibrated_from_themselves(name, keep):
 
     capture = BY_NAME[name]
     if not capture.available():
-        pytest.skip(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
+        unavailable(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
     session = capture.load()
     errors = []
     for t in np.linspace(0, min(session.n_frames, 300) - 1, 12).astype(int):

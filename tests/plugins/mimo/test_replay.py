@@ -10,6 +10,7 @@ from egosim.calibration import BodyCalibration
 from egosim.plugin import Motion
 from egosim.streams import McapSink
 from egosim.testing.motions import supine_motion
+from egosim.testing.services import unavailable
 from egosim_mimo.replay import limit_proximity
 from egosim_mimo.runtime import MimoEmbodiment
 from mcap.reader import make_reader
@@ -25,7 +26,7 @@ def _render_available() -> str | None:
             from egosim_mimo.model import build_model
 
             mujoco.Renderer(build_model(BodyCalibration.for_age(6)).compile(), 16, 16).close()
-        except Exception as exc:  # noqa: BLE001 - any GL failure means "no offscreen rendering here"
+        except Exception as exc:  # any GL failure means "no offscreen rendering here"
             problem = str(exc)
     if problem:
         return f"offscreen OpenGL unavailable ({problem}); install libegl1 + libgl1-mesa-dri and set MUJOCO_GL=egl"
@@ -106,16 +107,22 @@ def test_limit_proximity_ramp():
 def test_touch_stream_is_compact_and_consistent(replayed):
     _, _, details, messages, _ = replayed
     assert details["touch"]["sensors"] > 1000
+    idle, touching = [], []  # the summed force of each frame without / with a contact
     for totals, active in zip(messages["/touch/totals"], messages["/touch/active"], strict=True):
         assert len(active["forces"]) == 3 * len(active["ids"])
-        if active["contacts"] == 0:
-            assert sum(totals["bodies"].values()) == 0
+        (touching if active["contacts"] else idle).append(sum(totals["bodies"].values()))
+        if not active["contacts"]:
+            assert active["ids"] == [], active
+    # the fixture's motion has frames of both kinds (seed 1: about half touch), so both checks below bite
+    assert idle and touching, (len(idle), len(touching))
+    assert all(total == 0 for total in idle), idle
+    assert max(touching) > 0, touching
 
 
 def test_vision_images_and_fixation(replayed):
     emb, _, details, messages, reason = replayed
     if reason:
-        pytest.skip(reason)
+        unavailable(reason)  # the setup command installs EGL: in CI this must run
     left = messages["/vision/left"]
     assert len(left) == len(messages["/tf"]) and left[0]["width"] == 32 and left[0]["height"] == 24
     import base64

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from egosim.bodymap import region_of
 from egosim.session import load_session
+from egosim.testing.services import unavailable
 from egosim_mimo import scripted as S
 
 SAMPLES = Path(egosim.__file__).parent / "samples"
@@ -22,7 +23,7 @@ TINYTOUCH_METADATA = SAMPLES / f"{S.STEM}_truth_tinytouch_metadata.json"
 
 def _bundled() -> None:
     if not all(path.exists() for path in FILES.values()):
-        pytest.skip("scripted sample not generated yet (python -m egosim_mimo.scripted service/egosim/samples)")
+        unavailable("scripted sample not generated yet (python -m egosim_mimo.scripted service/egosim/samples)")
 
 
 def _key(e) -> tuple:

@@ -11,6 +11,7 @@ import egosim
 import numpy as np
 import pytest
 from egosim.session import load_session
+from egosim.testing.services import unavailable
 from egosim_mimo.synthetic import REPRODUCIBLE_M, raw_motion, repaired_motion, synthetic_sessions
 
 SAMPLES = Path(egosim.__file__).parent / "samples"
@@ -36,7 +37,7 @@ def test_same_seed_same_session_and_noise_as_documented():
 def test_bundled_sample_files():
     noisy_path, clean_path = SAMPLES / "synthetic_infant.npz", SAMPLES / "synthetic_infant_clean.npz"
     if not noisy_path.exists():
-        pytest.skip("bundled samples not generated yet (python -m egosim_mimo.synthetic service/egosim/samples)")
+        unavailable("bundled samples not generated yet (python -m egosim_mimo.synthetic service/egosim/samples)")
     noisy, clean = load_session(noisy_path), load_session(clean_path)
     assert noisy.n_frames == clean.n_frames == 2900 and noisy.fps == 30.0
     assert noisy.source_format == "synthetic" and noisy.subject.age_months == 4.0
@@ -52,7 +53,7 @@ def test_bundled_sample_is_reproducible_from_its_seed():
     every frame, on any CPU (the generator is continuous in its floating-point inputs: see the next tests)."""
     noisy_path, clean_path = SAMPLES / "synthetic_infant.npz", SAMPLES / "synthetic_infant_clean.npz"
     if not noisy_path.exists():
-        pytest.skip("bundled samples not generated yet (python -m egosim_mimo.synthetic service/egosim/samples)")
+        unavailable("bundled samples not generated yet (python -m egosim_mimo.synthetic service/egosim/samples)")
     noisy, clean = load_session(noisy_path), load_session(clean_path)
     regenerated, regenerated_clean = synthetic_sessions(seed=noisy.provenance["seed"], n_frames=noisy.n_frames)
     np.testing.assert_array_equal(regenerated.confidence, noisy.confidence)

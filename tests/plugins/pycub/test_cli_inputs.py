@@ -12,6 +12,7 @@ from pathlib import Path
 
 import egosim
 import pytest
+from egosim.testing.services import unavailable
 
 SHARED = Path(os.environ.get("EGOSIM_SHARED", Path(__file__).resolve().parents[3] / ".." / "shared")).resolve()
 BAL = "pose2sim_demo/S00_Demo_Session/S00_P00_SingleParticipant/S00_P00_T01_BalancingTrial"
@@ -37,7 +38,7 @@ def test_retarget_cli_on_real_inputs(name, tmp_path):
     flags, code, message = CASES[name]
     path = SAMPLE if name == SAMPLE.name else SHARED / "data" / name
     if not path.exists():
-        pytest.skip(f"{path} not found (set EGOSIM_SHARED)")
+        unavailable(f"{path} not found (set EGOSIM_SHARED)")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "egosim.cli", "retarget", str(path), "--embodiment", "pycub", "--out", str(out),
            "--frames", "0:8", "--modalities", "proprioception,touch", "--json", *flags]  # fmt: skip

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 import pytest
+from egosim.testing.services import unavailable
 
 
 @pytest.fixture
@@ -78,7 +79,7 @@ def test_egl_renderer_shows_the_fixated_hand_or_falls_back(files, kin, pose):
         renderer, plugin, warning = rep._renderer
         if plugin is None:
             assert renderer == pb.ER_TINY_RENDERER and "TinyRenderer" in warning
-            pytest.skip(f"EGL unavailable here: {warning}")
+            unavailable(f"EGL unavailable here: {warning}")  # the setup command installs it: in CI this must run
         assert renderer == pb.ER_BULLET_HARDWARE_OPENGL and warning is None
         root = np.array([0.0, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0])
         rep._set_pose(root, pose(l_shoulder_pitch=-60, l_shoulder_roll=30, l_elbow=100), eyes=np.zeros(3))

@@ -108,7 +108,7 @@ def _read_checked(paths: list[Path], fmt: str | None, fps: float | None, source:
         coding = read_coding(paths, fps=fps, format=fmt, source=source)
     except InputError:
         raise
-    except Exception as exc:  # noqa: BLE001 - a file that trips an importer is still the client's bad file
+    except Exception as exc:  # a file that trips an importer is still the client's bad file
         log.warning("coding importer failed on an upload", exc_info=True)
         raise InputError(f"cannot read these files as a coding ({type(exc).__name__}: {exc}); check them or pass format=",
                          http_status=422) from exc

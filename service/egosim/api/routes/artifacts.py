@@ -106,7 +106,7 @@ def download_artifact(
     except FileNotFoundError as exc:
         raise HTTPException(status_code=404, detail=f"artifact {name!r} is missing from storage") from exc
 
-    def body():  # noqa: ANN202 - bytes, streamed in a worker thread
+    def body():  # bytes, streamed in a worker thread
         yield head
         yield from chunks
 

@@ -106,7 +106,7 @@ def _dispatch(db: DbDep, dispatcher: DispatcherDep, job_ids: list[str], undo: di
     for job_id in job_ids:
         try:
             dispatcher.submit(job_id)
-        except Exception as exc:  # noqa: BLE001 - the broker is down
+        except Exception as exc:  # the broker is down
             log.error("cannot dispatch job %s of a batch (%s)", job_id, exc)
             failed_at = job_id
             break
@@ -266,7 +266,7 @@ def summary_rows(db: DbDep, batch: Batch) -> list[dict[str, Any]]:
     responses={**_ERRORS, 200: {"description": "the table", "content": {"application/json": {}, "text/csv": {}}}},
 )
 def get_summary(lab: LabDep, db: DbDep, batch_id: str,
-                format: Annotated[Literal["json", "csv"], Query(description="csv: the same table as text/csv")] = "json"):  # noqa: A002, ANN201
+                format: Annotated[Literal["json", "csv"], Query(description="csv: the same table as text/csv")] = "json"):
     """Every job's report numbers (egosim.pipeline.top_level; empty until the job succeeded), one row per job."""
     from egosim.api.errors import scrub_detail
 

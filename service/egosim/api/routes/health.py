@@ -40,14 +40,14 @@ async def healthz() -> Health:
     return Health(status="ok", version=__version__)
 
 
-async def _check(fn) -> Check:  # noqa: ANN001
+async def _check(fn) -> Check:
     try:
         with anyio.fail_after(CHECK_TIMEOUT_S):
             detail = await anyio.to_thread.run_sync(fn, limiter=_limiter(), abandon_on_cancel=True)
         return Check(ok=True, detail=detail or "ok")
     except TimeoutError:
         return Check(ok=False, detail=f"no answer within {CHECK_TIMEOUT_S:g} s")
-    except Exception as exc:  # noqa: BLE001 - readiness reports failures, it does not raise them
+    except Exception as exc:  # readiness reports failures, it does not raise them
         return Check(ok=False, detail=f"{type(exc).__name__}: {exc}"[:500])
 
 

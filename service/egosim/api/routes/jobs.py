@@ -86,7 +86,7 @@ def submit_new_job(db: DbDep, dispatcher: DispatcherDep, job: Job) -> JobCreated
     worker already took it). Used by POST /jobs and POST /analyses."""
     try:
         dispatcher.submit(job.id)
-    except Exception as exc:  # noqa: BLE001 - the broker is down: say so, and leave no job behind
+    except Exception as exc:  # the broker is down: say so, and leave no job behind
         # The client gets no id, so the row goes (docs/reliability.md, "Lost jobs and faults"): a 503 means nothing
         # was created and the same request can simply be sent again, never a second copy of a job running unseen.
         # Conditional: if a worker already took the job, the message did reach the broker and the job stands.

@@ -68,7 +68,7 @@ def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: floa
     except InputError as exc:
         exc.args = (scrub_detail(str(exc), known) or "the file cannot be read",)
         raise
-    except Exception as exc:  # noqa: BLE001 - a file that trips an importer is still the client's bad file
+    except Exception as exc:  # a file that trips an importer is still the client's bad file
         log.warning("importer failed on an upload", exc_info=True)
         reason = scrub_detail(f"{type(exc).__name__}: {str(exc)[:200]}", known)
         raise InputError(f"{name}: cannot read this file ({reason}); check its format or pass format=", http_status=422) from exc
