@@ -58,24 +58,14 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def served(env: dict[str, str], log: Path):
-    """`egosim serve` in a subprocess on a free port; yields (URL, pid) once /healthz answers."""
-    port = free_port()
+def egosim_process(args: list[str], env: dict[str, str], log: Path):
+    """`python -m egosim.cli ARGS` with only `env`'s EGOSIM_* settings, output to `log`; stopped afterwards."""
     full_env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | env
     with open(log, "wb") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "egosim.cli", "serve", "--port", str(port), "--log-level", "warning"],
-                                env=full_env, stdout=out, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
+        proc = subprocess.Popen([sys.executable, "-m", "egosim.cli", *args], env=full_env, stdout=out,
+                                stderr=subprocess.STDOUT)  # fmt: skip
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            with contextlib.suppress(httpx.HTTPError):
-                if httpx.get(f"{url}/healthz", timeout=2).status_code == 200:
-                    break
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise SystemExit(f"egosim serve did not start; see {log}:\n{log.read_text()[-2000:]}")
-            time.sleep(0.2)
-        yield url, proc.pid
+        yield proc
     finally:
         proc.terminate()
         try:
@@ -86,21 +76,25 @@ def served(env: dict[str, str], log: Path):
 
 
 @contextlib.contextmanager
+def served(env: dict[str, str], log: Path):
+    """`egosim serve` in a subprocess on a free port; yields (URL, pid) once /healthz answers."""
+    port = free_port()
+    with egosim_process(["serve", "--port", str(port), "--log-level", "warning"], env, log) as proc:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 120
+        while True:
+            with contextlib.suppress(httpx.HTTPError):
+                if httpx.get(f"{url}/healthz", timeout=2).status_code == 200:
+                    break
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"egosim serve did not start; see {log}:\n{log.read_text()[-2000:]}")
+            time.sleep(0.2)
+        yield url, proc.pid
+
+
 def worker(env: dict[str, str], log: Path):
-    """One `egosim worker --concurrency 1` (Celery) process for the duration."""
-    full_env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")} | env
-    with open(log, "wb") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "egosim.cli", "worker", "--concurrency", "1"], env=full_env,
-                                stdout=out, stderr=subprocess.STDOUT)  # fmt: skip
-    try:
-        yield proc
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    """One `egosim worker --concurrency 1` (Celery) process, as a context manager."""
+    return egosim_process(["worker", "--concurrency", "1"], env, log)
 
 
 def make_key(database_url: str) -> str:
