@@ -107,3 +107,8 @@ def _head_labels(m, d, left, front, up) -> list[SurfaceLabel]:
     for eye, s in (("left_eye", "L"), ("right_eye", "R")):
         labels.append(SurfaceLabel(eye, f"17{s}"))
     return labels
+
+
+def limb_body_ids(m: mujoco.MjModel) -> list[int]:
+    """The ids of the bodies that make up MIMo's touching limbs (hands with fingers, feet with toes)."""
+    return [m.body(name).id for names in mimo_body_map(m).limbs.values() for name in names]

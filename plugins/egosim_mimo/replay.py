@@ -30,7 +30,7 @@ from egosim.plugin import (
 )
 
 import egosim_mimo  # noqa: F401 - sets MUJOCO_GL for headless rendering before mujoco is imported
-from egosim_mimo.bodymap import mimo_body_map
+from egosim_mimo.bodymap import limb_body_ids
 from egosim_mimo.geometry import lowest_point
 from egosim_mimo.ik import LIMIT_MARGIN
 from egosim_mimo.model import BodyModel
@@ -147,7 +147,7 @@ class Replayer:
 
         want = set(modalities)
         touch = TouchSensors(m, self.body.touch_spacing, float(opt["touch_scale"])) if "touch" in want else None
-        gaps = LimbGaps(m, _limb_bodies(m), REPORTED_DISTANCE_M) if touch is not None else None
+        gaps = LimbGaps(m, limb_body_ids(m), REPORTED_DISTANCE_M) if touch is not None else None
         renderer = self._renderer() if "vision" in want else None
         hands = HandViews(m, self.width, self.height, float(opt["vision_fov_deg"])) if want & {"touch", "vision"} else None
         every = max(1, int(opt["vision_every"]))
@@ -321,10 +321,6 @@ class Replayer:
             f"vision needs offscreen OpenGL ({problem}); install EGL/Mesa (apt: libegl1 libgl1-mesa-dri) and set "
             "MUJOCO_GL=egl before starting, or leave vision out of --modalities"
         )
-
-
-def _limb_bodies(m: mujoco.MjModel) -> list[int]:
-    return [m.body(name).id for names in mimo_body_map(m).limbs.values() for name in names]
 
 
 def _contact(m: mujoco.MjModel, d: mujoco.MjData, touch: TouchSensors, bodies, surface_points, dist: float) -> dict:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_serializer, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_serializer
 
 from egosim.plugin import MODALITIES
 
@@ -14,6 +14,17 @@ MAX_FRAME_INDEX = 10**9
 Modality = Literal["proprioception", "touch", "vision", "vestibular"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 assert set(Modality.__args__) == set(MODALITIES)  # type: ignore[attr-defined]
+
+
+def _scrubbed(value: str) -> str:
+    from egosim.api.errors import scrub_detail  # errors.py builds on this module
+
+    return scrub_detail(value)
+
+
+#: a job's stored message or error: it may quote a server path (the server log keeps it); the wire shows file
+#: names only
+WireText = Annotated[str, AfterValidator(_scrubbed)]
 
 
 class Problem(BaseModel):
@@ -87,8 +98,8 @@ class JobOut(_Out):
     id: str
     status: JobStatus
     progress: float = Field(ge=0, le=1)
-    message: str = ""
-    error: str | None = None
+    message: WireText = ""
+    error: WireText | None = None
     report: dict[str, Any] | None = None
     session_id: str
     embodiment: str
@@ -103,14 +114,6 @@ class JobOut(_Out):
     kind: Literal["retarget", "analysis"] = Field(
         "retarget", description="analysis: an analysis job (GET /analyses/{id}); its session is its first input's"
     )
-
-    @field_validator("error", "message")
-    @classmethod
-    def _no_server_paths(cls, value: str | None) -> str | None:
-        # a job's stored error may quote a server path (the server log keeps it); the wire shows file names only
-        from egosim.api.errors import scrub_detail
-
-        return None if value is None else scrub_detail(value)
 
 
 class JobList(BaseModel):
@@ -254,12 +257,6 @@ class ComparisonOut(BaseModel):
 
 
 # -- batches and analyses (CONTRACT §9) -------------------------------------------------------------------
-def _scrubbed(value: str | None) -> str | None:
-    from egosim.api.errors import scrub_detail
-
-    return None if value is None else scrub_detail(value)
-
-
 class BatchCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -276,14 +273,9 @@ class BatchJobOut(_Out):
     embodiment: str
     status: JobStatus
     progress: float = Field(ge=0, le=1)
-    message: str = ""
-    error: str | None = None
+    message: WireText = ""
+    error: WireText | None = None
     attempts: int
-
-    @field_validator("error", "message")
-    @classmethod
-    def _no_server_paths(cls, value: str | None) -> str | None:
-        return _scrubbed(value)
 
 
 class BatchOut(_Out):
@@ -336,8 +328,8 @@ class AnalysisOut(_Out):
     kind: AnalysisKind
     status: JobStatus
     progress: float = Field(ge=0, le=1)
-    message: str = ""
-    error: str | None = None
+    message: WireText = ""
+    error: WireText | None = None
     result: dict[str, Any] | None = Field(None, description="the analysis's numbers (analysis.json is an artifact)")
     job_ids: list[str]
     batch_id: str | None = None
@@ -348,11 +340,6 @@ class AnalysisOut(_Out):
     started_at: datetime | None = None
     finished_at: datetime | None = None
     duration_s: float | None = None
-
-    @field_validator("error", "message")
-    @classmethod
-    def _no_server_paths(cls, value: str | None) -> str | None:
-        return _scrubbed(value)
 
 
 class AnalysisList(BaseModel):

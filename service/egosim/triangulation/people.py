@@ -24,7 +24,7 @@ from egosim.calibration import age_defaults, bone_measurements
 from egosim.errors import InputError
 from egosim.session import Session
 from egosim.triangulation.association import REASON_TEXT, Association
-from egosim.triangulation.report import TriangulationReport, _nanmedian, _round
+from egosim.triangulation.report import TriangulationReport, finite_median, rounded
 
 #: Bones whose lengths give a body's scale (calibration fields -> bone pairs, `egosim.calibration.MEASURED_BY`).
 SCALE_BONES = ("hip_width", "shoulder_width", "trunk_length", "upper_arm", "forearm", "thigh", "shank")
@@ -70,10 +70,10 @@ class Person:
             "id": self.id,
             "frames": int(sum(1 for cams in used if cams)),
             "cameras_used": [c for c in self.report.camera_names if any(c in cams for cams in used)],
-            "median_reprojection_px": _round(self.report.median_reprojection_px),
+            "median_reprojection_px": rounded(self.report.median_reprojection_px),
             "views": self.views,
             "single_views": self.single_views,
-            "body_scale": _round(self.body_scale),
+            "body_scale": rounded(self.body_scale),
             "infant": self.infant,
         }
 
@@ -215,7 +215,7 @@ def combined_summary(people: People, ids: list[int]) -> dict[str, Any]:
         "frames": chosen[0].report.frames if chosen else 0,
         "cameras": len(used),
         "cameras_given": len(people.camera_names),
-        "median_reprojection_px": _round(_nanmedian(errors)),
+        "median_reprojection_px": rounded(finite_median(errors)),
         "person": "all",
         "people": people.summaries(),
         "discarded_views": association_summary(people)["discarded_views"],

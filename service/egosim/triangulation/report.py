@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 
 
-def _round(value: float, digits: int = 3) -> float | None:
+def rounded(value: float, digits: int = 3) -> float | None:
     return None if value is None or not math.isfinite(value) else round(float(value), digits)
 
 
-def _nanmedian(values: np.ndarray) -> float:
+def finite_median(values: np.ndarray) -> float:
     values = np.asarray(values, dtype=np.float64)
     values = values[np.isfinite(values)]
     return float(np.median(values)) if values.size else math.nan
@@ -60,11 +60,11 @@ class TriangulationReport:
 
     @property
     def median_reprojection_px(self) -> float:
-        return _nanmedian(self.per_keypoint_px)
+        return finite_median(self.per_keypoint_px)
 
     @property
     def per_keypoint_median_px(self) -> dict[str, float | None]:
-        return {n: _round(_nanmedian(self.per_keypoint_px[:, k])) for k, n in enumerate(self.keypoint_names)}
+        return {n: rounded(finite_median(self.per_keypoint_px[:, k])) for k, n in enumerate(self.keypoint_names)}
 
     def summary(self) -> dict[str, Any]:
         """The one-line JSON `egosim triangulate` prints (CONTRACT §1, §12): `cameras` = cameras actually used."""
@@ -72,7 +72,7 @@ class TriangulationReport:
             "frames": self.frames,
             "cameras": self.cameras,
             "cameras_given": len(self.camera_names),
-            "median_reprojection_px": _round(self.median_reprojection_px),
+            "median_reprojection_px": rounded(self.median_reprojection_px),
         }
         if self.person is not None:
             out |= {"person": self.person, "people": self.people,
@@ -90,13 +90,13 @@ class TriangulationReport:
             "up_axis": self.up_axis,
             "world_rotation": self.world_rotation.tolist(),
             "settings": self.settings,
-            "triangulated_fraction": _round(float(triangulated.mean()), 4),
+            "triangulated_fraction": rounded(float(triangulated.mean()), 4),
             "excluded_camera_views": int(self.cameras_excluded.sum()),
             "rejected_points": int(self.rejected.sum()),
             "per_camera_median_px": self.per_camera_median_px,
             "per_keypoint_median_px": self.per_keypoint_median_px,
-            "per_frame_px": [_round(v) for v in self.per_frame_px],
-            "per_keypoint_px": [[_round(v) for v in row] for row in self.per_keypoint_px],
+            "per_frame_px": [rounded(v) for v in self.per_frame_px],
+            "per_keypoint_px": [[rounded(v) for v in row] for row in self.per_keypoint_px],
             "cameras_used": self.cameras_used.tolist(),
             "frame_cameras": self.frame_cameras,
             "choice": self.choice,

@@ -24,7 +24,7 @@ from egosim.triangulation.axes import detect_up_axis, parse_axis, rotation_to_z_
 from egosim.triangulation.camera_files import CameraSet, load_calibration
 from egosim.triangulation.dlt import triangulate_detailed
 from egosim.triangulation.people import People, Person, body_scale, person_report
-from egosim.triangulation.report import TriangulationReport, _nanmedian, _round
+from egosim.triangulation.report import TriangulationReport, finite_median, rounded
 
 
 def triangulate_views(
@@ -338,7 +338,7 @@ def resolve_up_axis(up_axis: str | None, cameras: CameraSet) -> tuple[str, str]:
 def _report(result, camera_names, names, up, rotation, min_confidence, max_px, notes) -> TriangulationReport:
     per_frame = np.array([_nanmean(row) for row in result.errors])
     per_camera = {
-        name: _round(_nanmedian(np.where(result.used[c], result.camera_errors[c], np.nan)))
+        name: rounded(finite_median(np.where(result.used[c], result.camera_errors[c], np.nan)))
         for c, name in enumerate(camera_names)
     }
     triangulated = np.isfinite(result.errors)

@@ -45,10 +45,10 @@ def test_box_gaps_are_exact_at_every_turn_and_only_within_reach():
 def test_the_pairs_are_the_ones_mujoco_collides(body6):
     """Every limb contact MuJoCo's own pair filter lets through (a wide margin, random poses) is one LimbGaps
     measures: none of a limb's gaps is left to the margin contacts."""
-    from egosim_mimo.replay import _limb_bodies
+    from egosim_mimo.bodymap import limb_body_ids
 
     m = mujoco.MjModel.from_xml_string(body6[0].xml)
-    limbs = set(_limb_bodies(m))
+    limbs = set(limb_body_ids(m))
     gaps = LimbGaps(m, limbs, reach=0.05)
     m.geom_margin[:] = 0.05
     d = mujoco.MjData(m)

@@ -13,12 +13,11 @@ import json
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
 
 from egosim.api.deps import ContextDep, DbDep, DispatcherDep, LabDep, LimitQuery, OffsetQuery, page
 from egosim.api.routes import artifacts
 from egosim.api.routes.batches import batch_jobs, owned_batch
-from egosim.api.routes.jobs import cancel_job, owned_job, submit_new_job
+from egosim.api.routes.jobs import cancel_job, commit_or_409, owned_job, submit_new_job
 from egosim.api.routes.sessions import is_id
 from egosim.api.schemas import (
     AnalysisCreate,
@@ -131,12 +130,7 @@ def create_analysis(lab: LabDep, db: DbDep, ctx: ContextDep, dispatcher: Dispatc
     db.flush()
     db.add(Analysis(job_id=job.id, lab_id=lab.id, kind=body.kind, batch_id=body.batch_id,
                     inputs=[j.id for j in inputs], options=body.options))
-    try:
-        db.commit()
-    except IntegrityError as exc:
-        db.rollback()
-        raise HTTPException(status_code=409, detail="an input job or its session was deleted while the analysis was "
-                                                    "being created; name other jobs") from exc
+    commit_or_409(db, "an input job or its session was deleted while the analysis was being created; name other jobs")
     return submit_new_job(db, dispatcher, job)
 
 

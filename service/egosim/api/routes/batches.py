@@ -20,7 +20,7 @@ from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 
 from egosim.api.deps import ContextDep, DbDep, DispatcherDep, LabDep, LimitQuery, OffsetQuery, page
-from egosim.api.routes.jobs import build_job
+from egosim.api.routes.jobs import build_job, commit_or_409
 from egosim.api.routes.sessions import is_id, owned_session
 from egosim.api.schemas import BatchCreate, BatchJobOut, BatchList, BatchOut, BatchSummary, JobCreate, Problem
 from egosim.batch import REPORT_COLUMNS, summary_csv
@@ -163,12 +163,7 @@ def _resume(db: DbDep, ctx: ContextDep, dispatcher: DispatcherDep, batch: Batch,
         db.add(BatchJob(batch_id=batch.id, job_id=job.id))
     cancelled_at = batch.cancelled_at
     batch.cancelled_at = None
-    try:
-        db.commit()
-    except IntegrityError as exc:
-        db.rollback()
-        raise HTTPException(status_code=409, detail="a session of the batch was deleted while it was being resumed; "
-                                                    "try again") from exc
+    commit_or_409(db, "a session of the batch was deleted while it was being resumed; try again")
     ids = [*undo, *(j.id for j in new)]
     if not _dispatch(db, dispatcher, ids, undo):
         db.execute(update(Batch).where(Batch.id == batch.id).values(cancelled_at=cancelled_at))

@@ -56,13 +56,19 @@ def create_job(lab: LabDep, db: DbDep, ctx: ContextDep, dispatcher: DispatcherDe
     session = owned_session(db, lab.id, body.session_id)
     job = build_job(db, ctx, lab.id, session, body)
     db.add(job)
-    try:
-        db.commit()  # the row exists before any worker can see the message
-    except IntegrityError as exc:  # the session or its coding was deleted since they were read above
-        db.rollback()
-        raise HTTPException(status_code=409, detail="the session or its coding was deleted while the job was being "
-                                                    "created; upload it again or name another coding") from exc
+    commit_or_409(db, "the session or its coding was deleted while the job was being created; upload it again or "
+                      "name another coding")  # fmt: skip
     return submit_new_job(db, dispatcher, job)
+
+
+def commit_or_409(db: DbDep, detail: str) -> None:
+    """Commit new rows (before any worker can see a message); a row they refer to that another request deleted
+    since it was read makes the foreign key refuse them: 409 with `detail`, not a 500."""
+    try:
+        db.commit()
+    except IntegrityError as exc:
+        db.rollback()
+        raise HTTPException(status_code=409, detail=detail) from exc
 
 
 def build_job(db: DbDep, ctx: ContextDep, lab_id: str, session: SessionRecord, body: JobCreate) -> Job:
