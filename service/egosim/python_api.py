@@ -136,9 +136,9 @@ class Result:
 
     def _points(self, topic: str) -> np.ndarray:
         if topic not in self._cache:
-            from egosim.streams import read_json_messages
+            from egosim.streams import read_messages
 
-            messages = read_json_messages(self.mcap_path, topic)
+            messages = read_messages(self.mcap_path, topic)
             self._cache[topic] = np.array(
                 [[p if p is not None else [np.nan] * 3 for p in m["points"]] for _, m in messages], dtype=np.float64)
         return self._cache[topic]

@@ -10,7 +10,7 @@ import base64
 import json
 import os
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -236,9 +236,81 @@ def read_topics(path: str | os.PathLike[str]) -> Counter[str]:
     return counts
 
 
-def read_json_messages(path: str | os.PathLike[str], topic: str) -> list[tuple[int, dict[str, Any]]]:
-    """(log time ns, decoded message) of every JSON message on `topic`, in log-time order."""
-    from mcap.reader import make_reader
+_WELL_KNOWN_TIME = {"google.protobuf.Timestamp", "google.protobuf.Duration"}
 
+
+def proto_to_dict(message: Any) -> dict[str, Any]:
+    """A decoded protobuf message as plain Python data, shaped like Foxglove's JSON encoding of the same schema:
+    every field present (proto3 defaults included), snake_case names, `Timestamp`/`Duration` as `{sec, nsec}`,
+    enums as their numbers, `bytes` fields as `bytes`."""
+    out: dict[str, Any] = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        if field.message_type is not None:
+            if field.message_type.GetOptions().map_entry:
+                out[field.name] = {k: _proto_value(v) for k, v in value.items()}
+            elif _is_repeated(field):
+                out[field.name] = [_proto_value(v) for v in value]
+            else:
+                out[field.name] = _proto_value(value)
+        elif _is_repeated(field):
+            out[field.name] = list(value)
+        elif getattr(field, "has_presence", False) and not message.HasField(field.name):
+            out[field.name] = None  # an unset `optional` scalar (e.g. a JointState's effort)
+        else:
+            out[field.name] = value
+    return out
+
+
+def _is_repeated(field: Any) -> bool:
+    repeated = getattr(field, "is_repeated", None)  # protobuf >= 5.29; `label` is deprecated there
+    return bool(repeated) if repeated is not None else field.label == field.LABEL_REPEATED
+
+
+def _proto_value(value: Any) -> Any:
+    descriptor = getattr(value, "DESCRIPTOR", None)
+    if descriptor is None:
+        return value
+    if descriptor.full_name in _WELL_KNOWN_TIME:
+        return {"sec": int(value.seconds), "nsec": int(value.nanos)}
+    return proto_to_dict(value)
+
+
+def iter_messages(
+    path: str | os.PathLike[str], topics: str | Sequence[str] | None = None
+) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, log time ns, message as plain data) of every message of an MCAP file (`topics`: only those), in
+    log-time order. JSON channels are parsed; protobuf channels (Foxglove's typed messages) are decoded with
+    the descriptors embedded in the file (`proto_to_dict`: `{sec, nsec}` times, `bytes` fields as bytes).
+    A channel in any other encoding raises `ValueError` naming it."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    wanted = [topics] if isinstance(topics, str) else (list(topics) if topics is not None else None)
+    factory = DecoderFactory()
+    decoders: dict[int, Any] = {}
     with open(path, "rb") as fh:
-        return [(m.log_time, json.loads(m.data)) for _s, _c, m in make_reader(fh).iter_messages(topics=[topic])]
+        for schema, channel, message in make_reader(fh).iter_messages(topics=wanted, log_time_order=True):
+            if channel.message_encoding == "json":
+                yield channel.topic, int(message.log_time), json.loads(message.data)
+                continue
+            decode = decoders.get(channel.id)
+            if decode is None:
+                if channel.message_encoding != "protobuf" or schema is None:
+                    raise ValueError(f"{path}: topic {channel.topic!r} is {channel.message_encoding!r}-encoded; "
+                                     "egosim reads JSON and protobuf channels only")  # fmt: skip
+                decode = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                if decode is None:
+                    raise ValueError(f"{path}: topic {channel.topic!r} has a {schema.encoding!r} schema, "
+                                     "not a protobuf one")  # fmt: skip
+            yield channel.topic, int(message.log_time), proto_to_dict(decode(message.data))
+
+
+def read_messages(path: str | os.PathLike[str], topic: str) -> list[tuple[int, dict[str, Any]]]:
+    """(log time ns, message as plain data) of every message on `topic`, in log-time order, whatever the
+    channel's encoding (JSON or protobuf, see `iter_messages`)."""
+    return [(t, message) for _topic, t, message in iter_messages(path, [topic])]
+
+
+#: the earlier name of `read_messages` (it read JSON channels only); kept for callers and tests
+read_json_messages = read_messages

@@ -92,6 +92,8 @@ def read_result(
     """Read one result folder. `modalities` limits what is decoded (None: everything found)."""
     from mcap.reader import make_reader
 
+    from egosim.streams import iter_messages
+
     path = Path(result_dir)
     mcap_path, report_path = path / "streams.mcap", path / "report.json"
     if not mcap_path.is_file() or not report_path.is_file():
@@ -111,16 +113,14 @@ def read_result(
             reader = make_reader(handle)
             topics = _topics(reader)
             chosen = [t for t in topics if _modality(t) and (wanted is None or _modality(t) in wanted)]
-            if chosen:
-                handle.seek(0)
-                for _, channel, message in make_reader(handle).iter_messages(topics=chosen, log_time_order=True):
-                    collect.add(channel.topic, int(message.log_time), message.data)
-            if "/keypoints/input" in topics:
-                handle.seek(0)
-                for _, _, message in make_reader(handle).iter_messages(topics=["/keypoints/input"]):
-                    points = json.loads(message.data).get("points") or []
-                    fingerprint = np.array([p if p is not None else [np.nan] * 3 for p in points], dtype=float)
-                    break
+        if chosen:
+            for topic, t_ns, message in iter_messages(mcap_path, chosen):
+                collect.add(topic, t_ns, message)
+        if "/keypoints/input" in topics:
+            for _topic, _t, message in iter_messages(mcap_path, ["/keypoints/input"]):
+                points = message.get("points") or []
+                fingerprint = np.array([p if p is not None else [np.nan] * 3 for p in points], dtype=float)
+                break
     except InputError:
         raise
     except Exception as exc:  # a truncated or foreign file
@@ -202,8 +202,7 @@ class _Collector:
             self._noted.add(key)
             self.notes.append(text)
 
-    def add(self, topic: str, t_ns: int, data: bytes) -> None:
-        message = json.loads(data)
+    def add(self, topic: str, t_ns: int, message: Mapping[str, Any]) -> None:
         modality = _modality(topic)
         if modality == "touch":
             row = np.zeros(len(HANDS) * len(self.touch_keys))
@@ -272,12 +271,15 @@ def _flatten(message: Mapping[str, Any]) -> list[tuple[str, float]]:
 
 
 def decode_image(message: Mapping[str, Any]) -> np.ndarray | None:
-    """A ``foxglove.RawImage`` or ``foxglove.CompressedImage`` JSON message → grey image (H, W) in 0…1, or None
+    """A ``foxglove.RawImage`` or ``foxglove.CompressedImage`` message (JSON or decoded protobuf) → grey image (H, W) in 0…1, or None
     for an encoding this reader does not know."""
     data = message.get("data")
-    if not isinstance(data, str):
+    if isinstance(data, (bytes, bytearray)):  # protobuf-encoded (egosim.streams.iter_messages)
+        raw = bytes(data)
+    elif isinstance(data, str):  # JSON-encoded: base64
+        raw = base64.b64decode(data)
+    else:
         return None
-    raw = base64.b64decode(data)
     if "encoding" not in message and message.get("format"):  # CompressedImage (jpeg, png, …)
         try:
             import io

@@ -28,7 +28,7 @@ from egosim.errors import InputError
 
 def read_states(result_dir: Path) -> tuple[np.ndarray, list | None, dict[str, np.ndarray] | None, dict[str, Any]]:
     """(frame times, per-frame contact states or None, per-hand regard flags or None, report) of a job folder."""
-    from mcap.reader import make_reader
+    from egosim.streams import iter_messages
 
     mcap_path, report_path = result_dir / "streams.mcap", result_dir / "report.json"
     if not mcap_path.is_file() or not report_path.is_file():
@@ -37,10 +37,9 @@ def read_states(result_dir: Path) -> tuple[np.ndarray, list | None, dict[str, np
     report = json.loads(report_path.read_text())
     contacts: dict[int, Any] = {}
     regard: dict[int, Any] = {}
-    with mcap_path.open("rb") as handle:
-        for _, channel, message in make_reader(handle).iter_messages(topics=[CONTACT_STATE_TOPIC, REGARD_STATE_TOPIC]):
-            target = contacts if channel.topic == CONTACT_STATE_TOPIC else regard
-            target[message.log_time] = json.loads(message.data)
+    for topic, t_ns, message in iter_messages(mcap_path, [CONTACT_STATE_TOPIC, REGARD_STATE_TOPIC]):
+        target = contacts if topic == CONTACT_STATE_TOPIC else regard
+        target[t_ns] = message
     if not contacts and not regard:
         raise InputError(f"{mcap_path} has no /annotations/ state: the job's embodiment labels no body map or the "
                          "job ran without touch and vision; rerun with --modalities including touch")  # fmt: skip

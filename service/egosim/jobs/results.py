@@ -4,7 +4,6 @@ and store annotation sets (a job's detected self-touch / hand-regard episodes, o
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 import math
 from pathlib import Path
@@ -66,6 +65,8 @@ def read_annotations(mcap_path: Path, limit: int = MAX_ANNOTATIONS) -> list[dict
     """JSON messages on ``/annotations/...`` topics of a job's streams, as annotation rows."""
     from mcap.reader import make_reader
 
+    from egosim.streams import iter_messages
+
     items: list[dict[str, Any]] = []
     if not mcap_path.is_file():
         return items
@@ -77,19 +78,18 @@ def read_annotations(mcap_path: Path, limit: int = MAX_ANNOTATIONS) -> list[dict
         ] if summary else []
         if not topics:
             return items
-        for _, channel, message in reader.iter_messages(topics=topics):
-            try:
-                data = json.loads(message.data)
-            except ValueError:
-                continue
+    try:
+        for topic, t_ns, data in iter_messages(mcap_path, topics):
             if not isinstance(data, dict):
                 continue
-            data.setdefault("kind", channel.topic.removeprefix("/annotations/"))
-            data.setdefault("start_s", message.log_time / 1e9)
-            data["topic"] = channel.topic
+            data.setdefault("kind", topic.removeprefix("/annotations/"))
+            data.setdefault("start_s", t_ns / 1e9)
+            data["topic"] = topic
             items.append(data)
             if len(items) >= limit:
                 break
+    except ValueError:  # a message that is not JSON/protobuf (a foreign writer): the rows read so far
+        pass
     return items
 
 
