@@ -4,6 +4,7 @@ errors. The page's numbers are checked against what the API says about the same 
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 
@@ -19,7 +20,10 @@ def test_root_redirects_and_pages_are_served_with_a_strict_policy(served):
     page = httpx.get(f"{served.url}/dashboard/")
     assert page.status_code == 200 and "text/html" in page.headers["content-type"]
     assert "default-src 'self'" in page.headers["content-security-policy"]
-    for asset, kind in [("app.js", "javascript"), ("api.js", "javascript"), ("dashboard.css", "text/css")]:
+    for asset, kind in [("app.js", "javascript"), ("api.js", "javascript"), ("dashboard.css", "text/css"),
+                        ("vendor/uplot/uPlot.esm.js", "javascript"), ("vendor/uplot/uPlot.min.css", "text/css"),
+                        ("vendor/three/three.module.js", "javascript"), ("vendor/three/three.core.js", "javascript"),
+                        ("vendor/three/OrbitControls.js", "javascript")]:
         r = httpx.get(f"{served.url}/dashboard/{asset}")
         assert r.status_code == 200 and kind in r.headers["content-type"], asset
     assert httpx.get(f"{served.url}/dashboard/__init__.py").status_code == 404
@@ -27,11 +31,31 @@ def test_root_redirects_and_pages_are_served_with_a_strict_policy(served):
     assert not [p for p in paths if p == "/" or p.startswith("/dashboard")]
 
 
+STATIC = Path(__file__).resolve().parents[2] / "service" / "egosim" / "dashboard" / "static"
+
+
 def test_pages_load_nothing_from_elsewhere():
-    static = Path(__file__).resolve().parents[2] / "service" / "egosim" / "dashboard" / "static"
-    for path in static.iterdir():
+    own = [p for p in STATIC.iterdir() if p.is_file()]
+    assert {"index.html", "app.js", "job.js"} <= {p.name for p in own}
+    for path in own:
         text = path.read_text()
         assert "http://" not in text and "https://" not in text, f"{path.name} refers to another origin"
+    # the vendored libraries mention URLs in comments and messages, but import and fetch nothing from elsewhere
+    vendored = sorted((STATIC / "vendor").rglob("*.js"))
+    assert {p.name for p in vendored} >= {"uPlot.esm.js", "three.module.js", "three.core.js", "OrbitControls.js"}
+    for path in vendored:
+        imports = re.findall(r"""(?:^|\n)\s*(?:import|export)\b[^;'"]*?from\s*['"]([^'"]+)['"]""", path.read_text())
+        assert all(spec.startswith("./") for spec in imports), (path.name, imports)
+        assert not re.search(r"""import\(\s*['"]https?:""", path.read_text()), path.name
+
+
+def test_vendored_libraries_have_their_licences_and_versions():
+    notes = (STATIC / "vendor" / "VERSIONS.md").read_text()
+    for folder in ("uplot", "three"):
+        assert (STATIC / "vendor" / folder / "LICENSE").read_text().startswith("The MIT License"), folder
+        assert f"| `{folder}/` | [{folder}]" in notes
+    assert "1.6.32" in notes and "0.187.0" in notes
+    assert "'187'" in (STATIC / "vendor" / "three" / "three.core.js").read_text()[:2000]  # REVISION matches the note
 
 
 def assert_shows(text: str, value: float, decimals: int) -> None:
