@@ -120,7 +120,7 @@ def check_embodiments(embodiments: Sequence[str], modalities: Sequence[str] | No
         missing = sorted(set(modalities or ()) - set(info.manifest.modalities))
         if missing:
             raise InputError(f"embodiment {name!r} has no {', '.join(missing)}; it offers {sorted(info.manifest.modalities)}")
-        check_options(options, info.manifest.default_options, name)
+        check_options(options, info.manifest)
 
 
 ProgressFn = Callable[[float, str], None]

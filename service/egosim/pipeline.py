@@ -29,7 +29,6 @@ from egosim.errors import InputError
 from egosim.exports import parse_exports
 from egosim.fit_floor import fit_floor
 from egosim.metrics import coverage, evaluate
-from egosim.options import check_options
 from egosim.plausibility import plausibility, vector3
 from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
@@ -186,8 +185,9 @@ def run_retarget(
     manifest = info.manifest
     assert manifest is not None
     chosen = resolve_modalities(modalities, manifest.modalities)
-    # the manifest's defaults are the options' schema: a misspelt or mistyped option fails before a simulator loads
-    check_options(options or {}, manifest.default_options, manifest.name)
+    # the manifest's declared options are the schema (egosim.options): a misspelt, mistyped or out-of-range option
+    # fails before a simulator loads; deprecated names are mapped to the current ones and said in the warnings
+    options, deprecated = manifest.resolve_options(options)
     if isinstance(session, Session2D):  # one camera: fit the body to it first (CONTRACT §11, egosim.lifting)
         from egosim.lifting import lift_for_retarget
 
@@ -318,7 +318,7 @@ def run_retarget(
         "frames_per_second": session.n_frames / retarget_seconds if retarget_seconds > 0 else None,
         "streams": counts,
         "quality": _flagged_frames(accuracy.per_frame_mm, retargeted.limit_hits),
-        "warnings": gaps,
+        "warnings": deprecated + gaps,
         "fit_floor": floor,
         "plausibility": physical,
         **({"annotations": annotations} if annotations is not None else {}),

@@ -48,11 +48,13 @@ from __future__ import annotations
 
 import abc
 import importlib
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from egosim.bodymap import BodyMap, Bound, SurfaceLabel  # noqa: F401 - part of the contract (light)
+from egosim.options import Option, merge_declarations, option_problems, options_schema, resolve_options
 
 if TYPE_CHECKING:  # numpy and the calibration are only needed by type checkers here
     import numpy as np
@@ -85,11 +87,21 @@ class Manifest:
     resizable: bool = True
     #: importable top-level modules the runtime needs; missing ones make the plugin's status "error"
     requires: tuple[str, ...] = ()
-    #: documented options with their defaults (JSON-able); jobs may override them
+    #: the options jobs may set, declared (`Option`: type, default, range or choices, unit, description); the
+    #: JSON Schema `options_schema()` is generated from them. After construction this holds every option,
+    #: those only given in `default_options` included (their types inferred from the defaults).
+    options: tuple[Option, ...] = ()
+    #: option defaults (JSON-able). Derived from `options`; a manifest may give defaults alone (egosim < 0.2
+    #: manifests do), each then an option of its default's type (`egosim.options.Option.inferred`).
     default_options: Mapping[str, Any] = field(default_factory=dict)
     api_version: int = API_VERSION
 
     def __post_init__(self) -> None:
+        given = dict(self.default_options)
+        merged = merge_declarations(tuple(self.options), given)
+        object.__setattr__(self, "options", merged)
+        object.__setattr__(self, "_given_defaults", given)
+        object.__setattr__(self, "default_options", {o.name: o.default for o in merged if isinstance(o, Option)})
         unknown = set(self.modalities) - set(MODALITIES)
         if unknown:
             raise ValueError(f"plugin {self.name!r}: unknown modalities {sorted(unknown)}; choose from {MODALITIES}")
@@ -104,6 +116,21 @@ class Manifest:
             raise TypeError(f"plugin {self.name!r}: {self.runtime} is not an egosim.plugin.Embodiment subclass")
         return cls
 
+    def option_problems(self) -> list[str]:
+        """Inconsistent option declarations (a default outside its range, an unknown type, a name twice, ...):
+        the registry lists such a plugin as "error" and the conformance kit fails it."""
+        return option_problems(self.options, self._given_defaults)  # type: ignore[attr-defined]
+
+    def options_schema(self) -> dict[str, Any]:
+        """The JSON Schema (2020-12 / OpenAPI 3.1) of a job's ``options`` for this plugin."""
+        return options_schema(self.options)
+
+    def resolve_options(self, options: Mapping[str, Any] | None) -> tuple[dict[str, Any], list[str]]:
+        """`options` checked against the declarations (InputError naming the option and what it takes), with
+        deprecated names mapped to the current ones: (the options, the deprecation warnings)."""
+        resolved = resolve_options(options, self)
+        return resolved.values, resolved.warnings
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
@@ -114,6 +141,7 @@ class Manifest:
             "resizable": self.resizable,
             "api_version": self.api_version,
             "default_options": dict(self.default_options),
+            "options": [o.to_dict() for o in self.options],
         }
 
 
@@ -196,18 +224,12 @@ class Embodiment(abc.ABC):
 
     def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
         self.calibration = calibration
-        merged = dict(self.manifest.default_options)
-        unknown = set(options or {}) - set(merged)
-        if unknown:
-            # Imported lazily so this module stays light.
-            from egosim.errors import InputError
-
-            raise InputError(
-                f"unknown option(s) {sorted(unknown)} for embodiment {self.manifest.name!r}; "
-                f"known: {sorted(merged) or 'none'}"
-            )
-        merged.update(options or {})
-        self.options = merged
+        # the one validator (egosim.options): names, declared types, ranges and choices; InputError naming the
+        # option. Deprecated names are mapped to the current ones (the pipeline reports them in the report).
+        given, deprecated = self.manifest.resolve_options(options)
+        for line in deprecated:
+            warnings.warn(line, DeprecationWarning, stacklevel=2)
+        self.options = {**self.manifest.default_options, **given}
 
     @abc.abstractmethod
     def retarget(self, motion: Motion, progress: Progress = no_progress) -> Retargeted:

@@ -1,7 +1,7 @@
 """Embodiment-plugin discovery through entry points (group ``egosim.embodiments``).
 
 Discovery loads only each plugin's manifest module, never its simulator. A plugin that fails to load, has a
-bad manifest, misses a required module or duplicates a name is reported with status "error" and a warning;
+bad manifest (inconsistent option declarations included), misses a required module or duplicates a name is reported with status "error" and a warning;
 it never stops the service. ``EGOSIM_PLUGINS`` (comma list) is an allow-list: when set, other plugins are
 listed as disabled and cannot run.
 """
@@ -73,6 +73,9 @@ def _inspect(ep: EntryPoint) -> PluginInfo:
         return PluginInfo(ep.name, "error", manifest, f"manifest name {manifest.name!r} differs from entry point {ep.name!r}", dist)
     if manifest.api_version not in SUPPORTED_API_VERSIONS:
         return PluginInfo(ep.name, "error", manifest, f"plugin API version {manifest.api_version}, egosim speaks {list(SUPPORTED_API_VERSIONS)}", dist)
+    problems = manifest.option_problems()
+    if problems:  # a job could never be checked against such declarations
+        return PluginInfo(ep.name, "error", manifest, f"bad option declarations: {'; '.join(problems[:3])}", dist)
     missing = [m for m in manifest.requires if importlib.util.find_spec(m) is None]
     if missing:
         return PluginInfo(ep.name, "error", manifest, f"missing required module(s): {', '.join(missing)}", dist)

@@ -31,6 +31,14 @@ def test_plugins_are_listed_with_status(embedded, stick_plugin):
     assert stick["status"] == "ok" and stick["version"] == "0.1.0"
     assert stick["modalities"] == ["proprioception", "vestibular"] and "bone_scale" in stick["default_options"]
     assert stick["distribution"] == "egosim-embodiment-stick"  # a third-party distribution, listed like the built-ins
+    schema = stick["options_schema"]  # the declared options as JSON Schema: type, default, range, unit, description
+    assert schema["additionalProperties"] is False and set(schema["properties"]) == set(stick["default_options"])
+    assert schema["properties"]["bone_scale"] == {
+        "type": "number", "exclusiveMinimum": 0.0, "maximum": 10.0, "default": 1.0, "x-unit": "1",
+        "description": "multiplies every segment's length (the median of the input's bone lengths)"}
+    for name, plugin in plugins.items():
+        if plugin["status"] == "ok":
+            assert set(plugin["options_schema"]["properties"]) >= set(plugin["default_options"]), name
 
 
 def test_a_broken_plugin_is_an_error_entry_not_a_crash(embedded, broken_plugin, session_file, upload_file):

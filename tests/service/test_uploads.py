@@ -171,6 +171,8 @@ def test_job_options_are_checked_at_submit(embedded, session_file, stick_plugin,
         ({"hold_until": "x" * 5000}, "hold_until is a string of 5000"),
         ({"hold_until": ["a"]}, "hold_until"),
         ({"nope": 1}, "unknown option"),
+        ({"bone_scale": 0}, "option bone_scale=0 is out of range: it must be a number in (0, 10]"),  # declared range
+        ({"pace": -1}, "option pace=-1 is out of range"),
     ]
     with embedded.client() as client:
         sid = upload_file(client, session_file).json()["id"]

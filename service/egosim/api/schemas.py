@@ -184,6 +184,9 @@ class PluginOut(BaseModel):
     resizable: bool | None = None
     distribution: str | None = None
     default_options: dict[str, Any] | None = None
+    options_schema: dict[str, Any] | None = Field(
+        None, description="JSON Schema (2020-12) of a job's `options` for this plugin: each option's type, default, "
+                          "range or choices, description and unit (`x-unit`); deprecated names marked `deprecated`")
 
 
 class Check(BaseModel):

@@ -8,7 +8,8 @@ Every embodiment, built-in or third-party, runs it with one import::
         plugin_name = "myrobot"
 
 It checks the contract of CONTRACT §3, §6 and §7 through the real pipeline: a light manifest, lazy runtime
-import, retargeting shapes and determinism, missing keypoints, option validation (unknown and wrongly typed), a
+import, retargeting shapes and determinism, missing keypoints, option declarations (consistent, with a JSON
+Schema) and validation (unknown, wrongly typed, outside a declared range or choice), a
 real `streams.mcap` read back with the `mcap` library (contract topics, session-time log times, only the requested
 modalities, the exact vision topics) and progress that stays in [0, 1] and reaches 1.
 """
@@ -16,6 +17,7 @@ modalities, the exact vision topics) and progress that stays in [0, 1] and reach
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -148,6 +150,47 @@ class EmbodimentConformance:
         assert issubclass(cls, Embodiment)
         assert cls.manifest.name == self.plugin_name
 
+    def test_declared_options_are_consistent(self):
+        """Every option's declaration holds together (its default within its own range and choices, a known
+        type, no name twice) and makes a JSON Schema; read from the entry point itself, so that the problems are
+        named here even though the registry lists such a plugin as "error"."""
+        from importlib.metadata import entry_points
+
+        from egosim.plugin import Manifest, Option
+
+        ep = next((e for e in entry_points(group="egosim.embodiments") if e.name == self.plugin_name), None)
+        assert ep is not None, f"no entry point {self.plugin_name!r} in the group egosim.embodiments"
+        manifest = ep.load()
+        assert isinstance(manifest, Manifest)
+        problems = manifest.option_problems()
+        assert not problems, "inconsistent option declarations:\n" + "\n".join(problems)
+        assert all(isinstance(o, Option) for o in manifest.options)
+        schema = json.loads(json.dumps(manifest.options_schema(), allow_nan=False))
+        assert set(manifest.default_options) <= set(schema["properties"])
+
+    def test_an_option_outside_its_range_is_an_input_error(self, info, session):
+        """A declared range or choice is enforced before the body is built (the same validator as the CLI's and
+        the API's)."""
+        from egosim.calibration import calibrate
+        from egosim.errors import InputError
+
+        outside = None
+        for o in info.manifest.options:
+            if o.maximum is not None or o.exclusive_maximum is not None:
+                outside = {o.name: (o.maximum if o.maximum is not None else o.exclusive_maximum) + 1}
+            elif o.minimum is not None or o.exclusive_minimum is not None:
+                outside = {o.name: (o.minimum if o.minimum is not None else o.exclusive_minimum) - 1}
+            elif o.choices:
+                outside = {o.name: "surely-not-a-choice"}
+            if outside is not None:
+                if "integer" in o.types and "number" not in o.types:
+                    outside = {o.name: int(math.floor(next(iter(outside.values()))))}
+                break
+        if outside is None:
+            pytest.skip("the plugin declares no range or choices")
+        with pytest.raises(InputError, match=next(iter(outside))):
+            info.manifest.load()(calibrate(session), {**self.options, **outside})
+
     def test_unknown_option_is_refused(self, info, session):
         from egosim.calibration import calibrate
         from egosim.errors import InputError
@@ -161,10 +204,10 @@ class EmbodimentConformance:
         from egosim.errors import InputError
         from egosim.pipeline import run_retarget
 
-        defaults = info.manifest.default_options
-        wrong = next(({k: "surely-not-a-number"} for k, v in defaults.items()
-                      if isinstance(v, (int, float)) and not isinstance(v, bool)),
-                     next(({k: 12345} for k, v in defaults.items() if isinstance(v, str)), None))
+        options = info.manifest.options
+        wrong = next(({o.name: "surely-not-a-number"} for o in options
+                      if {"number", "integer"} & set(o.types) and "string" not in o.types),
+                     next(({o.name: 12345} for o in options if o.types == ("string",)), None))
         if wrong is None:
             pytest.skip("the plugin has no numeric or string option")
         with pytest.raises(InputError, match=next(iter(wrong))):

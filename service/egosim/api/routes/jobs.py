@@ -37,8 +37,8 @@ def _validate(body: JobCreate) -> None:
     if body.modalities is not None and not set(body.modalities) <= offered:
         extra = sorted(set(body.modalities) - offered)
         raise InputError(f"embodiment {body.embodiment!r} has no {', '.join(extra)}; it offers {sorted(offered) or 'none'}")
-    # names, types (the defaults are the schema), finite bounded numbers, bounded strings and total size
-    check_options(body.options, info.manifest.default_options, body.embodiment)
+    # names, declared types, ranges and choices, finite bounded numbers, bounded strings and total size
+    check_options(body.options, info.manifest)
     frames = body.frames
     if frames and frames.start is not None and frames.stop is not None and frames.stop <= frames.start:
         raise InputError("frames.stop must be greater than frames.start")

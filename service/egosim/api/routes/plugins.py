@@ -18,5 +18,6 @@ def list_plugins(_lab: LabDep) -> list[PluginOut]:
         data = info.to_dict()
         if info.manifest is not None:
             data["default_options"] = dict(info.manifest.default_options)
+            data["options_schema"] = info.manifest.options_schema()
         out.append(PluginOut.model_validate(data))
     return out
