@@ -249,3 +249,36 @@ def page(browser) -> Iterator[Page]:
     finally:
         tab.close()
         httpx.get(f"{browser}/json/close/{target['id']}", timeout=10)
+
+
+# -- a real job to view ------------------------------------------------------------------------------------
+def wait_for(client: httpx.Client, job_id: str, timeout: float = 180.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while (job := client.get(f"/api/v1/jobs/{job_id}").json())["status"] in ("queued", "running"):
+        if time.monotonic() > deadline:
+            pytest.fail(f"job {job_id} did not finish in {timeout} s: {job}")
+        time.sleep(0.2)
+    return job
+
+
+@pytest.fixture(scope="session")
+def mimo_job(served, tmp_path_factory) -> tuple[str, Path]:
+    """A MIMo job (every modality) on the first 150 frames of the bundled sample, through the API; yields its id
+    and a folder with its downloaded streams.mcap and report.json."""
+    from egosim import registry
+    from egosim.python_api import sample_path
+
+    if "mimo" not in registry.available():
+        unavailable("the mimo embodiment is not installed (scripts/dev setup installs it)")
+    sample = sample_path()
+    folder = tmp_path_factory.mktemp("mimo-job")
+    with served.client() as api, open(sample, "rb") as fh:
+        session = api.post("/api/v1/sessions", files={"file": (sample.name, fh)},
+                           data={"name": "sample 0:150", "age_months": "4"}).json()
+        job = api.post("/api/v1/jobs", json={"session_id": session["id"], "embodiment": "mimo",
+                                             "frames": {"start": 0, "stop": 150}}).json()
+        done = wait_for(api, job["id"])
+        assert done["status"] == "succeeded", done
+        for name in ("streams.mcap", "report.json"):
+            (folder / name).write_bytes(api.get(f"/api/v1/jobs/{job['id']}/artifacts/{name}").content)
+    return job["id"], folder

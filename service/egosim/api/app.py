@@ -16,7 +16,7 @@ from egosim.api.errors import COMMON_RESPONSES, install_error_handlers
 from egosim.api.guard import ApiKeyGuard, FailedKeyLimiter, KeyPolicy
 from egosim.api.headers import SecurityHeaders
 from egosim.api.limits import BodySizeLimit
-from egosim.api.routes import analyses, annotations, artifacts, batches, health, jobs, plugins, reports, sessions
+from egosim.api.routes import analyses, annotations, artifacts, batches, health, jobs, plugins, reports, sessions, views
 from egosim.dashboard import mount_dashboard
 from egosim.db.migrate import ensure_schema
 from egosim.jobs.context import JobContext, default_worker_name
@@ -65,7 +65,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
     install_docs(app)
     install_error_handlers(app)
     app.include_router(health.router)
-    for module in (sessions, jobs, artifacts, plugins, reports, annotations, batches, analyses):
+    for module in (sessions, jobs, artifacts, plugins, reports, annotations, batches, analyses, views):
         app.include_router(module.router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
     mount_dashboard(app)  # static pages at /dashboard (and / redirecting there); not in the OpenAPI document
     # outermost last: KeyPolicy (400 query key / 429 failed keys, no DB) → Backpressure → BodySizeLimit → ApiKeyGuard
