@@ -126,7 +126,7 @@ def prepare(
     # The reviewed clip is already inside the limits: played as it is (only slower with `speed`), not re-scaled.
     as_reviewed = dataclasses.replace(config, max_time_scale=1.0)
     try:
-        stream = plan_stream(clip, 1.0 / dt, names, as_reviewed, start, home, collision)
+        stream = plan_stream(clip, 1.0 / dt, names, as_reviewed, start, home, collision, smooth_jerk=False)
     except SafetyError as exc:
         raise InputError(f"not safe to play: {exc}") from None
     limits = JointLimits.for_joints(names, config)

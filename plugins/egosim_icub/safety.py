@@ -9,9 +9,12 @@ an approach from the robot's current pose to the clip's first frame, the clip, a
 3. **Rate limiting** of what is left: each streamed sample's velocity is chosen inside a window that keeps
    |velocity| ≤ v_max, |Δvelocity| ≤ a_max·dt and, per joint, leaves room to brake to a stop (at a_max) before
    the position limit. Braking is always inside the next window, so the limits hold for every sample by
-   construction (proof in docs/embodiments/icub.md). Jerk is reduced by the time-scaling (by scale³) and
-   counted per joint and sample over its limit, but not clamped: holding jerk back makes the command lag the
-   clip, and catching up then costs the acceleration the hard limits guard.
+   construction (proof in docs/embodiments/icub.md).
+   **Jerk** is limited where the stream is planned, not in the filter (a jerk-bounded window would lag the clip
+   and break the braking proof): the time-scaled clip is smoothed only where its jerk is over the limit
+   (`limit_jerk`, the largest change reported), and approach and return home follow quintic (minimum-jerk)
+   profiles sized to the velocity cap and the acceleration and jerk limits (`quintic_transfer`). What a rule
+   still changes (a clamp, a brake) can jerk; those joint-samples are counted (`jerk_limit_exceeded`).
 4. **Self-collision**: a candidate sample is only accepted if the robot can brake to a stop from it without a
    hand coming closer than `clearance_m` to the body (`collision.SelfCollision`). Otherwise the robot brakes along
    the previously accepted stopping path, which was checked the same way: every emitted sample is collision-free.
@@ -146,6 +149,93 @@ def resample(targets: np.ndarray, scale: float) -> np.ndarray:
     return CubicSpline(np.arange(n), targets, axis=0)(src)
 
 
+def limit_jerk(targets: np.ndarray, dt: float, jmax: np.ndarray, max_passes: int = 400) -> tuple[np.ndarray, dict]:
+    """The clip smoothed where (and only where) its jerk exceeds `jmax`: each pass replaces the samples around
+    every over-limit third difference by a 5-tap binomial average of their neighbours (ends held by repetition).
+    A binomial average is a convex combination of shifted copies, so it never leaves the position limits, and
+    it damps the frame-to-frame noise that carries most of a retargeted clip's jerk while leaving slow motion
+    alone. Returns the smoothed clip and what it changed."""
+    x = np.array(targets, float, copy=True)
+    report = {"jerk_smoothing_passes": 0, "jerk_smoothed_values": 0, "jerk_smoothing_max_deg": 0.0, "jerk_over_limit_after_smoothing": 0}
+    if len(x) < 4:
+        return x, report
+    bound = jmax * dt**3 * (1.0 - 1e-6)  # third difference allowed per sample
+    touched = np.zeros(x.shape, bool)
+    for passes in range(1, max_passes + 1):
+        over = np.abs(np.diff(x, 3, axis=0)) > bound  # (T-3, J): over[i] involves samples i..i+3
+        if not over.any():
+            break
+        region = np.zeros(x.shape, bool)
+        for k in range(4):
+            region[k : k + len(over)] |= over
+        pad = np.concatenate([x[:1], x[:1], x, x[-1:], x[-1:]])
+        smooth = (pad[:-4] + 4 * pad[1:-3] + 6 * pad[2:-2] + 4 * pad[3:-1] + pad[4:]) / 16.0
+        x = np.where(region, smooth, x)
+        touched |= region
+        report["jerk_smoothing_passes"] = passes
+    report["jerk_smoothed_values"] = int(touched.sum())
+    report["jerk_smoothing_max_deg"] = float(np.abs(x - targets).max())
+    report["jerk_over_limit_after_smoothing"] = int(np.count_nonzero(np.abs(np.diff(x, 3, axis=0)) > jmax * dt**3))
+    return x, report
+
+
+def _within_rates(history: np.ndarray, path: np.ndarray, dt: float, vcap: np.ndarray, limits: JointLimits) -> bool:
+    """Whether `path`, streamed after the samples `history` (the last three) and then held, keeps |velocity| ≤
+    vcap, |acceleration| ≤ a_max and |jerk| ≤ j_max as the stream measures them (finite differences)."""
+    seq = np.vstack([history, path, path[-1:], path[-1:]])
+    return bool(
+        np.all(np.abs(np.diff(seq, axis=0)[2:]) <= vcap * (1 + 1e-9) * dt)
+        and np.all(np.abs(np.diff(seq, 2, axis=0)[1:]) <= limits.amax * (1 - 1e-9) * dt**2)
+        and np.all(np.abs(np.diff(seq, 3, axis=0)) <= limits.jmax * (1 - 1e-9) * dt**3)
+    )
+
+
+def smooth_stop(c: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, limits: JointLimits) -> np.ndarray | None:
+    """Samples that bring a moving stream to rest wherever it stops: the per-sample velocity follows a cubic
+    from (v, a) to (0, 0) — in the stream's own discrete terms, so the first step continues its acceleration —
+    over the shortest duration (one-sample steps) that keeps the rate limits (velocity: the hard one). None when
+    nothing up to 10 s fits."""
+    history = np.array([c - 2 * v * dt + a * dt * dt, c - v * dt, c])
+    for n in range(2, int(10.0 / dt) + 1):
+        T = n * dt
+        tau = np.arange(1, n + 1)[:, None] / n
+        speed = v * (1 - 3 * tau**2 + 2 * tau**3) + a * T * (tau - 2 * tau**2 + tau**3)  # Hermite, ends (0, 0)
+        x = c + np.cumsum(speed, axis=0) * dt
+        if _within_rates(history, x, dt, limits.vmax, limits):
+            return x
+    return None
+
+
+def quintic_transfer(
+    c: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray, dt: float, cap: np.ndarray, limits: JointLimits
+) -> np.ndarray | None:
+    """Samples (after the current one) that take the stream to rest at `target`: a moving stream first comes to
+    rest (`smooth_stop`), then one quintic per joint from rest to rest (the minimum-jerk profile
+    10τ³ − 15τ⁴ + 6τ⁵), all joints arriving together, with the shortest duration (10 % steps) whose samples keep
+    |velocity| ≤ cap, |acceleration| ≤ a_max and |jerk| ≤ j_max. None when nothing fits (the caller's filter
+    then transfers alone)."""
+    stop = np.empty((0, len(c)))
+    if np.any(v) or np.any(a):
+        stop = smooth_stop(c, v, a, dt, limits)
+        if stop is None:
+            return None
+        c = stop[-1]
+    history = np.array([c, c, c])
+    d = np.abs(target - c)
+    if float(d.max()) < 1e-9:
+        return stop
+    # Peak velocity 1.875 D/T, acceleration 5.774 D/T², jerk 60 D/T³: the shortest T for each, then search.
+    duration = max(float(np.max(1.875 * d / cap)), float(np.max(np.sqrt(5.774 * d / limits.amax))), float(np.max(np.cbrt(60.0 * d / limits.jmax))))
+    for _ in range(100):
+        n = max(int(np.ceil(duration / dt - 1e-9)), 2)
+        tau = np.arange(1, n + 1)[:, None] / n
+        path = c + (target - c) * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
+        if _within_rates(history, path, dt, cap, limits):
+            return np.vstack([stop, path])
+        duration = n * dt * 1.1
+    return None
+
+
 @dataclass
 class Stream:
     """The planned command stream: one row per sample at `dt`, positions in degrees."""
@@ -276,8 +366,10 @@ def plan_stream(
     start_deg: np.ndarray,
     home_deg: np.ndarray,
     collision=None,
+    smooth_jerk: bool = True,
 ) -> Stream:
-    """The full stream: approach from `start_deg` to the clip's first frame, the (time-scaled) clip, home."""
+    """The full stream: approach from `start_deg` to the clip's first frame, the (time-scaled, jerk-limited)
+    clip, home. `smooth_jerk=False` streams the clip as given (a reviewed plan being replayed)."""
     clip_deg = np.asarray(clip_deg, float)
     if clip_deg.ndim != 2 or clip_deg.shape[1] != len(names) or len(clip_deg) == 0:
         raise ValueError(f"clip must be (T, {len(names)}) degrees, got {clip_deg.shape}")
@@ -299,6 +391,7 @@ def plan_stream(
             break
         scale = min(scale * more * 1.01, config.max_time_scale)
         scaled = np.clip(resample(targets, scale), limits.lower, limits.upper)
+    scaled, jerk_report = limit_jerk(scaled, dt, limits.jmax, max_passes=400 if smooth_jerk else 0)
     raw = resample(clip_deg, scale)
     scaled_clamped = (raw < limits.lower) | (raw > limits.upper)  # the clip asked for more than the limits
     home = np.clip(np.asarray(home_deg, float), limits.lower, limits.upper)
@@ -311,8 +404,17 @@ def plan_stream(
     blocked: dict[str, float] = {}
 
     def transfer(target: np.ndarray, phase: int) -> None:
-        """Move to `target` and stop; where a hand would hit the body on the way the robot stops there instead
-        (reported as blocked, with how far it stayed from the target)."""
+        """Move to `target` and stop, on a quintic profile where one fits; where a hand would hit the body on the
+        way the robot stops there instead (reported as blocked, with how far it stayed from the target)."""
+        profile = quintic_transfer(filt.c, filt.v, filt.a, np.clip(target, limits.lower, limits.upper), dt, cap, limits)
+        for waypoint in profile if profile is not None else ():
+            c, r = filt.step(waypoint)
+            rows.append(c)
+            masks.append(r)
+            phases.append(phase)
+            clip_t.append(np.nan)
+            if r.any():  # a rule stepped in (a brake for a hand): finish with the filter's own transfer
+                break
         # Long enough for the slowest joint at the capped speed, with time to speed up and brake.
         need = np.abs(target - filt.c) / cap + 2 * cap / limits.amax + np.abs(filt.v) / limits.amax
         for _ in range(int(2 * (float(need.max()) + 1.0) / dt)):
@@ -353,7 +455,8 @@ def plan_stream(
         "clip_s": len(scaled) * dt,
         "home_s": (len(positions) - approach_n - len(scaled)) * dt,
         "interventions": counts,  # (sample, joint) values each rule changed
-        "jerk_limit_exceeded": filt.jerk_exceeded,
+        "jerk_limit_exceeded": filt.jerk_exceeded,  # joint-samples, where a rule changed the planned stream
+        **jerk_report,
         "self_collision_samples": filt.collision_fallbacks,
         "blocked_by_self_collision_deg": blocked,  # phase -> largest joint distance left to its target
         "min_clearance_m": float(filt.min_clearance) if np.isfinite(filt.min_clearance) else None,

@@ -21,6 +21,7 @@ from egosim_icub.safety import (
     SafetyError,
     StreamFilter,
     braking_speed,
+    limit_jerk,
     plan_stream,
     resample,
     violations,
@@ -201,3 +202,54 @@ def test_filter_state_is_the_braking_invariant():
     positions = [f.step(target)[0][k] for _ in range(2000)]
     assert max(positions) <= lim.upper[k] + 1e-9
     assert positions[-1] == pytest.approx(lim.upper[k], abs=1e-6)
+
+
+def _jerk_over(positions: np.ndarray, start: np.ndarray, dt: float, lim: JointLimits) -> np.ndarray:
+    """Per sample, whether any joint's jerk (from rest at `start`) exceeds its limit."""
+    p = np.vstack([start, start, start, positions])
+    return np.any(np.abs(np.diff(p, 3, axis=0)) > lim.jmax * dt**3 * (1 + 1e-6), axis=1)
+
+
+def test_limit_jerk_leaves_smooth_motion_alone_and_smooths_noise():
+    config = SafetyConfig()
+    lim = JointLimits.for_joints(BODY_JOINTS, config)
+    dt = 1 / 30
+    t = np.arange(300) * dt
+    smooth = np.tile(home_pose(config), (300, 1))
+    k = BODY_JOINTS.index("l_elbow")
+    smooth[:, k] += 10 * np.sin(2 * np.pi * 0.2 * t)  # jerk 10·(0.4π)³ ≈ 20 deg/s³, far under the limit
+    same, report = limit_jerk(smooth, dt, lim.jmax)
+    np.testing.assert_array_equal(same, smooth)
+    assert report["jerk_smoothing_passes"] == 0
+    noisy = smooth + np.random.default_rng(1).normal(0, 0.3, smooth.shape)
+    out, report = limit_jerk(noisy, dt, lim.jmax)
+    assert report["jerk_over_limit_after_smoothing"] == 0
+    assert np.all(np.abs(np.diff(out, 3, axis=0)) <= lim.jmax * dt**3)
+    assert report["jerk_smoothing_max_deg"] < 1.5  # of the order of the noise, not of the motion
+    assert np.abs(out[:, k] - smooth[:, k]).mean() < np.abs(noisy[:, k] - smooth[:, k]).mean()
+
+
+def test_a_noisy_clip_streams_with_its_jerk_limited_and_transfers_are_minimum_jerk():
+    """Frame-to-frame noise asks for jerk far over the limit on nearly every sample; the planned stream keeps
+    it there only where a rule had to step in, and approach and return home never exceed it."""
+    config = SafetyConfig()
+    lim = JointLimits.for_joints(BODY_JOINTS, config)
+    home = home_pose(config)
+    rng = np.random.default_rng(0)
+    t = np.arange(600) / 30
+    clip = np.tile(home, (len(t), 1))
+    for i, name in enumerate(BODY_JOINTS):
+        if name.endswith(("elbow", "shoulder_pitch", "knee", "neck_pitch")):
+            clip[:, i] = np.clip(home[i] + 15 * np.sin(np.pi * t + i) + rng.normal(0, 0.5, len(t)), lim.lower[i], lim.upper[i])
+    start = home.copy()
+    start[BODY_JOINTS.index("torso_yaw")] += 20.0
+    raw = plan_stream(clip, 30.0, BODY_JOINTS, config, start, home, smooth_jerk=False)
+    planned = plan_stream(clip, 30.0, BODY_JOINTS, config, start, home)
+    over_raw = _jerk_over(raw.positions, start, raw.dt, lim)
+    over = _jerk_over(planned.positions, start, planned.dt, lim)
+    assert over_raw[raw.phases == 1].mean() > 0.5
+    assert over[planned.phases == 1].mean() < 0.02
+    assert not over[planned.phases != 1].any()  # approach from rest, home from the clip's last motion
+    assert planned.report["jerk_limit_exceeded"] < raw.report["jerk_limit_exceeded"] / 20
+    assert violations(planned.positions, planned.dt, lim, start) == {"position": 0, "velocity": 0, "acceleration": 0}
+    np.testing.assert_allclose(planned.positions[-1], home, atol=1e-6)
