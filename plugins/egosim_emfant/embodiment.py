@@ -23,7 +23,7 @@ from egosim_emfant.manifest import MANIFEST
 from egosim_emfant.mattress import HALF_SIZE_M, RestedReference, contact_parameters, max_tilt_deg, rest_reference
 from egosim_emfant.mjcf import MattressGeom
 from egosim_emfant.model import InfantModel, build_model
-from egosim_emfant.registration import apply_offsets, shoulder_drop, site_offsets
+from egosim_emfant.registration import apply_offsets, capped_sum, shoulder_drop, site_offsets
 from egosim_emfant.separation import separate_body_parts
 from egosim_emfant.streams import write_streams
 from egosim_emfant.tracking import ROOT_ASSIST, PDTracker, Recording, smooth_reference
@@ -41,6 +41,9 @@ MATTRESS_PRELOAD_M = 0.002
 #: "contact" the mattress carries the body and the hand only steers (mean ≤ 0.1 body weight, #22); "floor"
 #: keeps its earlier bound.
 ROOT_LIMIT_BW = {"contact": 0.05, "floor": 0.5}
+
+#: Landmark registration passes (`_register`): the first finds 11 of bvh-freebvh's 17 mm Neck offset.
+REGISTRATION_ROUNDS = 2
 
 #: A hinge within this margin of a limit counts as a limit hit (quality flag), as in MIMo's proprioception.
 LIMIT_MARGIN_RAD = np.radians(2.0)
@@ -109,7 +112,8 @@ class EmfantEmbodiment(Embodiment):
         if assist == AUTO:  # a lying body rests on its mattress; a standing or held one keeps the hand
             assist = "contact" if engine and lying_fraction(reference) >= 0.5 else "residual"
         t_sep = time.perf_counter()
-        separation = separate_body_parts(km, reference, float(motion.fps)) if o["separate_body_parts"] else None
+        separation = (separate_body_parts(km, reference, float(motion.fps), keypoints=(weights > 0).any(axis=0))
+                      if o["separate_body_parts"] else None)  # fmt: skip
         if separation is not None:
             reference = separation.qpos
         t_rest = time.perf_counter()
@@ -239,9 +243,14 @@ class EmfantEmbodiment(Embodiment):
         self.kinematic = build_model(self.calibration, muscles=False, shoulder_drop=drop, rhythms=self.rhythms,
                                      lengthranges=self._base_ranges if drop == 0.0 else None)  # fmt: skip
         stride = max(1, len(pos) // 300)
-        first = KeypointIK(self.kinematic).solve(pos[::stride], weights[::stride], iterations=8)
-        offsets = site_offsets(self.kinematic, first.qpos, pos[::stride], weights[::stride])
-        apply_offsets(self.kinematic, offsets)
+        offsets: dict[str, np.ndarray] = {}
+        for _ in range(REGISTRATION_ROUNDS):  # each pass's compromise hides part of an offset: refit, add what is left
+            first = KeypointIK(self.kinematic).solve(pos[::stride], weights[::stride], iterations=8)
+            more = site_offsets(self.kinematic, first.qpos, pos[::stride], weights[::stride],
+                                size_factor=self.calibration.size_factor)  # fmt: skip
+            total = capped_sum(offsets, more, self.calibration.size_factor)
+            apply_offsets(self.kinematic, {k: v - offsets.get(k, 0.0) for k, v in total.items()})
+            offsets = total
         return drop, offsets
 
     def _back_heights(self, qpos: np.ndarray) -> np.ndarray:

@@ -4,7 +4,10 @@ push it there with the full stiffness of the tracker (103 N against a 3.2 N arm 
 Per frame MuJoCo's collision detection lists the pairs of body parts that overlap by more than
 ALLOWED_OVERLAP_M; damped least squares on their contact-distance Jacobians moves the limb and neck hinges by
 the least change that brings every such pair to light touch at once (the trunk and the root stay: they carry
-the data's posture and the support). The corrections are then low-passed so the fix leaves no kinks in the
+the data's posture and the support). "Least" is measured on the keypoints first: a step's cost is how far it
+moves the session's keypoint sites, plus a small cost per joint angle (COST, KEYPOINT_SCALE_M), so a pair is
+parted by the joints no keypoint sees (two clasped hands turn at the wrists and forearms) before the wrists move
+(bvh-mocapbank: separation added 2.5 mm to EMFANT's position MAE when every hinge cost the same whatever it moved). The corrections are then low-passed so the fix leaves no kinks in the
 reference (the feed-forward would turn them into acceleration spikes), and a last unsmoothed pass trims what the
 low-pass gave back.
 """
@@ -27,6 +30,9 @@ FIXED_BODIES = ("pelvis", "abdomen", "thorax")
 #: Joint costs relative to the shoulder, elbow, hip and knee: the neck and head move the face's keypoints, and
 #: forearm pronation and the wrists, which no keypoint sees, would otherwise turn the hand away by tens of degrees.
 COST = {"neck": 4.0, "head": 4.0, "pronation": 4.0, "wrist": 4.0}
+#: A step that moves the keypoint sites by this much (m, root of the summed squares) costs as much as turning a
+#: cost-1 joint by one radian.
+KEYPOINT_SCALE_M = 0.01
 #: Pairs are seen by the collision pass this far apart, so a pair pushed out is held at light touch, not lost.
 SEEN_WITHIN_M = 0.005
 #: Gauss–Newton steps per frame and their damping.
@@ -49,7 +55,14 @@ class Separation:
 
 
 class BodySeparator:
-    def __init__(self, im: InfantModel, allowed_overlap_m: float = ALLOWED_OVERLAP_M) -> None:
+    def __init__(
+        self,
+        im: InfantModel,
+        allowed_overlap_m: float = ALLOWED_OVERLAP_M,
+        keypoints: np.ndarray | None = None,
+        keypoint_scale_m: float = KEYPOINT_SCALE_M,
+    ) -> None:
+        """`keypoints`: which of the 25 keypoint sites the session has (default none: joint costs alone)."""
         self.im = im
         # a copy with a collision margin: pairs near each other are listed too (positive distance)
         self.m = m = copy.deepcopy(im.model)
@@ -66,6 +79,21 @@ class BodySeparator:
         self.adr = im.qpos_adr[self.movable]
         self.ranges = im.hinge_ranges()
         self._jp1, self._jp2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        seen = np.zeros(len(im.keypoint_site), bool) if keypoints is None else np.asarray(keypoints, bool)
+        self.sites = im.keypoint_site[seen]
+        self.keypoint_scale = float(keypoint_scale_m)
+
+    def _metric(self) -> np.ndarray:
+        """The step metric at the pose in `d`: keypoint-site motion (Jacobians) plus the joint costs."""
+        m, d = self.m, self.d
+        metric = np.diag(self.cost**2)
+        if len(self.sites):
+            jac = np.zeros((3 * len(self.sites), len(self.dofs)))
+            for k, site in enumerate(self.sites):
+                mujoco.mj_jacSite(m, d, self._jp1, None, int(site))
+                jac[3 * k : 3 * k + 3] = self._jp1[:, self.dofs]
+            metric += jac.T @ jac / self.keypoint_scale**2
+        return metric
 
     def overlaps(self, q: np.ndarray) -> list[tuple[int, int, float, np.ndarray, np.ndarray]]:
         """(body1, body2, distance, point, normal 1 → 2) of every self-contact at pose q (distance < 0: overlap)."""
@@ -105,17 +133,22 @@ class BodySeparator:
                 mujoco.mj_jac(m, d, self._jp1, None, point, b1)
                 mujoco.mj_jac(m, d, self._jp2, None, point, b2)
                 rows.append(normal @ (self._jp2 - self._jp1)[:, self.dofs])  # d(distance)/d(hinge)
-            jac = np.array(rows) / self.cost  # scaled columns: cheap joints move more
-            step = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(len(need)), need)
+            jac = np.array(rows)
+            # the least step in the metric W that meets the distances: W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ need
+            w_inv_jt = np.linalg.solve(self._metric(), jac.T)
+            step = w_inv_jt @ np.linalg.solve(jac @ w_inv_jt + DAMPING * np.eye(len(need)), need)
             hinges = q[self.im.qpos_adr]
-            hinges[self.movable] += step / self.cost
+            hinges[self.movable] += step
             q[self.im.qpos_adr] = self.im.coupled_hinges(np.clip(hinges, self.ranges[:, 0], self.ranges[:, 1]))
         return q
 
 
-def separate_body_parts(im: InfantModel, qpos: np.ndarray, fps: float) -> Separation:
-    """The reference `qpos` (T, nq) with body parts out of each other (module docstring)."""
-    sep = BodySeparator(im)
+def separate_body_parts(
+    im: InfantModel, qpos: np.ndarray, fps: float, keypoints: np.ndarray | None = None
+) -> Separation:
+    """The reference `qpos` (T, nq) with body parts out of each other (module docstring); `keypoints`: the (25,)
+    keypoint sites the session has, whose motion the separation keeps least."""
+    sep = BodySeparator(im, keypoints=keypoints)
     q = np.array(qpos, dtype=np.float64, copy=True)
     before = np.array([sep.deepest(x) for x in q])
     hit = np.flatnonzero(before > sep.allowed)
