@@ -291,6 +291,13 @@ class EmfantEmbodiment(Embodiment):
         details["plausibility"] = _plausibility(state["sim"], state["recording"], float(state["fps"]))
         return details
 
+    def scene(self, retargeted: Retargeted) -> list[dict[str, Any]]:
+        """The 17 segments' geometry (and the mattress) in their /tf frames (``/scene/body``)."""
+        from egosim.scene import mujoco_entities
+
+        sim = retargeted.state["sim"]
+        return mujoco_entities(sim.model, set(sim.segment_names))
+
 
 #: The trunk lies where its long axis is within this angle of the horizontal.
 LYING_WITHIN_DEG = 45.0

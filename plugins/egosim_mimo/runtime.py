@@ -249,6 +249,12 @@ class MimoEmbodiment(Embodiment):
 
         return mimo_body_map(self.model)
 
+    def scene(self, retargeted: Retargeted) -> list[dict[str, Any]]:
+        """The body's capsules, boxes and spheres in their bodies' /tf frames (``/scene/body``)."""
+        from egosim.scene import mujoco_entities
+
+        return mujoco_entities(self.model)
+
     def replay(
         self,
         retargeted: Retargeted,

@@ -28,12 +28,14 @@ from egosim.cleaning import CleaningOptions, clean
 from egosim.errors import InputError
 from egosim.exports import parse_exports
 from egosim.fit_floor import fit_floor
+from egosim.keypoints import BONES
 from egosim.metrics import coverage, evaluate
 from egosim.plausibility import plausibility, vector3
 from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, MODALITIES, Motion, Retargeted
 from egosim.session import Session, Session2D
-from egosim.streams import McapSink
+from egosim.streams import BODY_SCENE_TOPIC, IMAGE_FORMATS, INPUT_COLOR, RETARGETED_COLOR, McapSink
 from egosim.timings import Stopwatch
+from egosim.touch_streams import write_canonical_touch
 
 ProgressFn = Callable[[float, str], None]
 
@@ -125,10 +127,16 @@ def top_level(report: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted) -> None:
+    """The keypoint tables and, for Foxglove's 3D panel, the same points as two skeletons (input orange,
+    embodiment blue)."""
     for t, ts in enumerate(session.timestamps):
         t_ns = int(round(float(ts - session.timestamps[0]) * 1e9))
         sink.write_points("/keypoints/input", t_ns, session.names, session.positions[t])
         sink.write_points("/keypoints/retargeted", t_ns, session.names, retargeted.keypoints[t])
+        sink.write_skeleton("/keypoints/input/skeleton", t_ns, session.names, session.positions[t], BONES, INPUT_COLOR,
+                            entity_id="input")  # fmt: skip
+        sink.write_skeleton("/keypoints/retargeted/skeleton", t_ns, session.names, retargeted.keypoints[t], BONES,
+                            RETARGETED_COLOR, entity_id="retargeted")  # fmt: skip
 
 
 #: The detected touches as TinyTouch opens them (`<video>_export.csv` + `<video>_metadata.json`), so an expert
@@ -167,13 +175,17 @@ def run_retarget(
     annotation: AnnotationOptions | None = None,
     exports: Sequence[str] | None = None,
     allow_partial: bool = True,
+    image_format: str = "png",
 ) -> dict[str, Any]:
     """Run one job and return its report (also written to `out_dir/report.json`). `import_seconds`: how long
     the caller took to read the input, so the report's `timings` cover the whole job. `coding`: an expert's
     coding of this session; the report's annotations then compare the detected touches with it. `exports`:
     which of `egosim.exports.EXPORT_KINDS` to write beside the report (default all; () for none).
     `allow_partial=False` refuses an input the metrics cannot cover (`egosim.metrics.coverage`); either way the
-    report's `warnings` say what they miss."""
+    report's `warnings` say what they miss. `image_format`: the eyes' `foxglove.CompressedImage` format in
+    streams.mcap, "png" (lossless) or "jpeg" (smaller)."""
+    if image_format not in IMAGE_FORMATS:
+        raise InputError(f"image format {image_format!r} is not one of {', '.join(IMAGE_FORMATS)}; pick one of them")
     watch = Stopwatch({"import": import_seconds} if import_seconds is not None else None)
     export_kinds = parse_exports(exports)
     if isinstance(session, Session2D) and session.n_cameras != 1:  # one camera is lifted below
@@ -258,7 +270,7 @@ def run_retarget(
         tmp_mcap = out / ".streams.mcap.tmp"
         progress(0.5, "replaying")
         keep = (VESTIBULAR_TOPIC, CONTACTS_TOPIC, HAND_VIEW_TOPIC, *(("/proprioception/",) if "npz" in export_kinds else ()))
-        with McapSink(tmp_mcap, metadata, keep=keep) as sink:
+        with McapSink(tmp_mcap, metadata, keep=keep, image_format=image_format) as sink:
             with watch.step("keypoint_streams"):
                 _write_keypoints(sink, session, retargeted)
             with watch.step("replay"):
@@ -269,6 +281,11 @@ def run_retarget(
             replay_details = dict(replay_details or {})
             extra_sections = dict(replay_details.pop("report_sections", None) or {})
             extra_files = dict(replay_details.pop("artifacts", None) or {})
+            with watch.step("scene_streams"):  # the body's geometry and the canonical touch topics
+                geometry = body.scene(retargeted)
+                if geometry:
+                    sink.write_scene(BODY_SCENE_TOPIC, 0, geometry)
+                write_canonical_touch(sink, sink.kept[CONTACTS_TOPIC], body.body_map())
             with watch.step("annotation"):
                 annotated = annotate_streams(
                     session.timestamps - session.timestamps[0],

@@ -249,5 +249,11 @@ class Embodiment(abc.ABC):
         """This body's surface labelled with the canonical locations (API version 2); None: no annotation."""
         return None
 
+    def scene(self, retargeted: Retargeted) -> Sequence[Mapping[str, Any]] | None:
+        """This body's geometry for Foxglove's 3D panel (``/scene/body``), called after `replay`: entities as
+        `egosim.streams.McapSink.write_scene` takes them, each in the ``/tf`` frame of its body so it moves with
+        it (`egosim.scene.mujoco_entities` builds them from a MuJoCo model). None (the default): no geometry."""
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Release simulator resources (called by the pipeline in all cases)."""

@@ -1,77 +1,47 @@
-"""MCAP stream writing (CONTRACT §7): Foxglove JSON schemas where one fits, plain JSON schemas otherwise.
+"""MCAP stream writing (CONTRACT §7) through the official Foxglove SDK (`foxglove-sdk`).
 
-One `McapSink` per job. It counts messages per topic for report.json's `streams`. Images are
-`foxglove.RawImage` (rgb8, base64 in JSON as Foxglove expects), body poses `foxglove.FrameTransforms`.
+One `McapSink` per job, with its own `foxglove.Context()` (never the SDK's process-global one: a Celery worker
+runs many jobs in one process). Foxglove's typed messages (protobuf) wherever one fits:
+
+- ``/tf`` — `foxglove.FrameTransforms`, one transform per body (``world`` → body);
+- ``/vision/…`` — `foxglove.CompressedImage`, PNG by default (lossless), JPEG as an option (`image_format`);
+- ``/scene/body`` — `foxglove.SceneUpdate`: the embodiment's geometry, each entity locked to its body's frame, so
+  Foxglove's 3D panel shows the body moving with ``/tf`` (`write_scene`; built from a MuJoCo model by
+  `egosim.scene`);
+- ``/keypoints/input/skeleton``, ``/keypoints/retargeted/skeleton`` — `foxglove.SceneUpdate` skeletons (spheres
+  and bones) in two colours (`write_skeleton`);
+- ``/touch/scene`` — `foxglove.SceneUpdate`: a marker at every touching contact, locked to the touched body.
+
+JSON channels where Foxglove has no message (joint vectors, keypoint tables, the IMU, contacts, annotations),
+each with a real JSON Schema (`egosim.stream_schemas`). The sink counts messages per topic for report.json's
+``streams``; `iter_messages`/`read_messages` read any of it back as plain data.
 """
 
 from __future__ import annotations
 
-import base64
+import io
 import json
 import os
 from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
-TOPIC_PREFIXES = ("/keypoints/", "/proprioception/", "/touch/", "/vision/", "/vestibular/", "/annotations/", "/tf")
+from egosim.stream_schemas import SCHEMAS, infer_schema
 
-_TIME = {
-    "type": "object",
-    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
-}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.FrameTransforms": {
-        "title": "foxglove.FrameTransforms",
-        "type": "object",
-        "properties": {
-            "transforms": {
-                "type": "array",
-                "items": {
-                    "type": "object",
-                    "properties": {
-                        "timestamp": _TIME,
-                        "parent_frame_id": {"type": "string"},
-                        "child_frame_id": {"type": "string"},
-                        "translation": _VEC3,
-                        "rotation": _QUAT,
-                    },
-                },
-            }
-        },
-    },
-    "foxglove.RawImage": {
-        "title": "foxglove.RawImage",
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "frame_id": {"type": "string"},
-            "width": {"type": "integer"},
-            "height": {"type": "integer"},
-            "encoding": {"type": "string"},
-            "step": {"type": "integer"},
-            "data": {"type": "string", "contentEncoding": "base64"},
-        },
-    },
-    "foxglove.PointCloud": {"title": "foxglove.PointCloud", "type": "object"},
-    "egosim.JointStates": {
-        "title": "egosim.JointStates",
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "name": {"type": "array", "items": {"type": "string"}},
-            "position": {"type": "array", "items": {"type": "number"}},
-            "velocity": {"type": "array", "items": {"type": "number"}},
-            "effort": {"type": "array", "items": {"type": "number"}},
-        },
-    },
-}
+TOPIC_PREFIXES = ("/keypoints/", "/proprioception/", "/touch/", "/vision/", "/vestibular/", "/annotations/", "/tf",
+                  "/scene/")  # fmt: skip
+#: Schemas of the well-known topics when a plugin names none.
+TOPIC_SCHEMAS = {"/vestibular/imu": "egosim.Imu", "/touch/contacts": "egosim.Contacts", "/vision/hands": "egosim.HandViews"}
+IMAGE_FORMATS = ("png", "jpeg")
+#: The embodiment's geometry (`Embodiment.scene`), written once at the first frame.
+BODY_SCENE_TOPIC = "/scene/body"
+#: Colours (r, g, b, a) of the two skeletons: the input keypoints and the embodiment's retargeted ones.
+INPUT_COLOR = (1.0, 0.55, 0.0, 1.0)
+RETARGETED_COLOR = (0.1, 0.6, 1.0, 1.0)
+SHAPES = ("box", "sphere", "ellipsoid", "cylinder", "capsule", "mesh")
 
 
 def stamp(log_time_ns: int) -> dict[str, int]:
@@ -89,56 +59,88 @@ def _floats(values: np.ndarray | Sequence[float]) -> list[float | None]:
 
 
 class McapSink:
-    """Writes one job's streams into an MCAP file (zstd chunks, indexed)."""
+    """Writes one job's streams into an MCAP file (Foxglove SDK: zstd chunks, indexes, statistics)."""
 
     def __init__(
-        self, path: str | os.PathLike[str], metadata: Mapping[str, Any] | None = None, keep: Sequence[str] = ()
+        self,
+        path: str | os.PathLike[str],
+        metadata: Mapping[str, Any] | None = None,
+        keep: Sequence[str] = (),
+        *,
+        image_format: str = "png",
+        jpeg_quality: int = 90,
     ) -> None:
         """`keep`: topics whose JSON messages are also kept in `kept[topic]` as (log time ns, message), for the
         pipeline's own checks of what a plugin wrote (the vestibular stream for `egosim.plausibility`) and its
-        exports; an entry ending in "/" keeps every topic under that prefix."""
+        exports; an entry ending in "/" keeps every topic under that prefix. `image_format`: "png" (lossless,
+        the default) or "jpeg" (`jpeg_quality` 1–95, smaller) for the eyes' `foxglove.CompressedImage`. An
+        existing file at `path` is replaced."""
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        if image_format not in IMAGE_FORMATS:
+            raise ValueError(f"image_format must be one of {IMAGE_FORMATS}, not {image_format!r}")
+        if not 1 <= int(jpeg_quality) <= 95:
+            raise ValueError(f"jpeg_quality must be within 1..95, not {jpeg_quality!r}")
         self.path = Path(path)
+        self.image_format = image_format
+        self.jpeg_quality = int(jpeg_quality)
         self.kept: dict[str, list[tuple[int, Mapping[str, Any]]]] = {t: [] for t in keep if not t.endswith("/")}
         self._keep_prefixes = tuple(t for t in keep if t.endswith("/"))
-        self._fh: BinaryIO = open(self.path, "wb")  # closed in close()
-        self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="egosim")
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
+        self._foxglove = foxglove
+        self._context = foxglove.Context()  # one per job: channels and the file never touch the global context
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, profile="", compression_threads=0)
+        self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._context,
+                                          writer_options=options)  # fmt: skip
+        self._channels: dict[str, tuple[str, Any]] = {}
         self.counts: Counter[str] = Counter()
         self._closed = False
         if metadata:
             self.write_metadata("egosim", metadata)
 
     # -- registration -------------------------------------------------------------------------------------
-    def _schema_id(self, name: str) -> int:
-        if name not in self._schemas:
-            schema = SCHEMAS.get(name, {"title": name, "type": "object"})
-            self._schemas[name] = self._writer.register_schema(
-                name=name, encoding="jsonschema", data=json.dumps(schema).encode()
-            )
-        return self._schemas[name]
+    def _channel(self, topic: str, schema_name: str, make: Any) -> Any:
+        entry = self._channels.get(topic)
+        if entry is None:
+            if not topic.startswith(TOPIC_PREFIXES):
+                raise ValueError(f"topic {topic!r} must start with one of {TOPIC_PREFIXES} (CONTRACT §7)")
+            entry = self._channels[topic] = (schema_name, make())
+        elif entry[0] != schema_name:
+            raise ValueError(f"topic {topic!r} carries {entry[0]}; it cannot also carry {schema_name}")
+        return entry[1]
 
-    def _channel_id(self, topic: str, schema_name: str) -> int:
-        if not topic.startswith(TOPIC_PREFIXES):
-            raise ValueError(f"topic {topic!r} must start with one of {TOPIC_PREFIXES} (CONTRACT §7)")
-        if topic not in self._channels:
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._schema_id(schema_name)
-            )
-        return self._channels[topic]
+    def _typed(self, topic: str, kind: str) -> Any:
+        channels = self._foxglove.channels
+        return self._channel(topic, f"foxglove.{kind}", lambda: getattr(channels, f"{kind}Channel")(topic, context=self._context))
+
+    def _json_channel(self, topic: str, schema_name: str, message: Mapping[str, Any]) -> Any:
+        def make() -> Any:
+            schema = SCHEMAS.get(schema_name) or infer_schema(schema_name, topic, message)
+            data = json.dumps(schema, separators=(",", ":")).encode()
+            return self._foxglove.Channel(topic, schema=self._foxglove.Schema(name=schema_name, encoding="jsonschema", data=data),
+                                          message_encoding="json", context=self._context)  # fmt: skip
+
+        return self._channel(topic, schema_name, make)
 
     # -- writing ------------------------------------------------------------------------------------------
     def write_metadata(self, name: str, values: Mapping[str, Any]) -> None:
         """MCAP metadata records hold string values: non-strings are JSON-encoded."""
-        self._writer.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+        self._writer.write_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+
+    def attach(self, name: str, media_type: str, data: bytes, log_time_ns: int = 0) -> None:
+        """An MCAP attachment (e.g. the job's options as ``application/json``)."""
+        self._writer.attach(log_time=int(log_time_ns), create_time=int(log_time_ns), name=name, media_type=media_type,
+                            data=bytes(data))  # fmt: skip
 
     def write_json(
         self, topic: str, log_time_ns: int, message: Mapping[str, Any], schema_name: str | None = None
     ) -> None:
-        channel = self._channel_id(topic, schema_name or "egosim." + topic.strip("/").replace("/", "."))
+        """A JSON message; `schema_name` picks a schema of `egosim.stream_schemas.SCHEMAS` (default: the topic's
+        well-known one, else one inferred from the first message, named after the topic)."""
+        name = schema_name or TOPIC_SCHEMAS.get(topic) or "egosim." + topic.strip("/").replace("/", ".")
+        channel = self._json_channel(topic, name, message)
         data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
-        self._writer.add_message(channel, log_time=int(log_time_ns), data=data, publish_time=int(log_time_ns))
+        channel.log(data, log_time=int(log_time_ns))
         self.counts[topic] += 1
         if topic in self.kept or (self._keep_prefixes and topic.startswith(self._keep_prefixes)):
             self.kept.setdefault(topic, []).append((int(log_time_ns), message))
@@ -152,36 +154,44 @@ class McapSink:
         quaternions_wxyz: np.ndarray,
         topic: str = "/tf",
     ) -> None:
-        ts = stamp(log_time_ns)
+        m = self._foxglove.messages
+        channel = self._typed(topic, "FrameTransforms")
+        ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
         t = np.asarray(translations, dtype=np.float64).tolist()
         q = np.asarray(quaternions_wxyz, dtype=np.float64).tolist()
+        if not (len(parents) == len(children) == len(t) == len(q)):
+            raise ValueError(f"{len(parents)} parents, {len(children)} children, {len(t)} translations and "
+                             f"{len(q)} rotations: one of each per transform")  # fmt: skip
         transforms = [
-            {
-                "timestamp": ts,
-                "parent_frame_id": parent,
-                "child_frame_id": child,
-                "translation": {"x": tr[0], "y": tr[1], "z": tr[2]},
-                "rotation": {"x": ro[1], "y": ro[2], "z": ro[3], "w": ro[0]},
-            }
+            m.FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                             translation=m.Vector3(x=tr[0], y=tr[1], z=tr[2]),
+                             rotation=m.Quaternion(x=ro[1], y=ro[2], z=ro[3], w=ro[0]))  # fmt: skip
             for parent, child, tr, ro in zip(parents, children, t, q, strict=True)
         ]
-        self.write_json(topic, log_time_ns, {"transforms": transforms}, "foxglove.FrameTransforms")
+        channel.log(m.FrameTransforms(transforms=transforms), log_time=int(log_time_ns))
+        self.counts[topic] += 1
 
-    def write_image(self, topic: str, log_time_ns: int, rgb: np.ndarray, frame_id: str) -> None:
+    def encode_image(self, rgb: np.ndarray) -> tuple[bytes, str]:
+        """(compressed bytes, Foxglove format) of an (H, W, 3) uint8 RGB image in this sink's `image_format`."""
+        from PIL import Image
+
         img = np.ascontiguousarray(rgb, dtype=np.uint8)
         if img.ndim != 3 or img.shape[2] != 3:
             raise ValueError(f"images must be (H, W, 3) uint8 RGB, got {img.shape}")
-        h, w, _ = img.shape
-        message = {
-            "timestamp": stamp(log_time_ns),
-            "frame_id": frame_id,
-            "width": w,
-            "height": h,
-            "encoding": "rgb8",
-            "step": w * 3,
-            "data": base64.b64encode(img.tobytes()).decode("ascii"),
-        }
-        self.write_json(topic, log_time_ns, message, "foxglove.RawImage")
+        buffer = io.BytesIO()
+        if self.image_format == "png":
+            Image.fromarray(img, "RGB").save(buffer, format="PNG", compress_level=6)
+        else:
+            Image.fromarray(img, "RGB").save(buffer, format="JPEG", quality=self.jpeg_quality)
+        return buffer.getvalue(), self.image_format
+
+    def write_image(self, topic: str, log_time_ns: int, rgb: np.ndarray, frame_id: str) -> None:
+        m = self._foxglove.messages
+        data, fmt = self.encode_image(rgb)
+        channel = self._typed(topic, "CompressedImage")
+        ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
+        channel.log(m.CompressedImage(timestamp=ts, frame_id=frame_id, data=data, format=fmt), log_time=int(log_time_ns))
+        self.counts[topic] += 1
 
     def write_joint_states(
         self,
@@ -212,17 +222,120 @@ class McapSink:
         }
         self.write_json(topic, log_time_ns, message, "egosim.Keypoints")
 
+    def write_skeleton(
+        self,
+        topic: str,
+        log_time_ns: int,
+        names: Sequence[str],
+        points: np.ndarray,
+        bones: Sequence[tuple[str, str]],
+        color: Sequence[float],
+        radius_m: float = 0.012,
+        entity_id: str = "skeleton",
+    ) -> None:
+        """Keypoints as a `foxglove.SceneUpdate` skeleton in the world frame: a sphere per seen point and a line
+        per bone whose two ends are seen (one entity, replaced every frame)."""
+        m = self._foxglove.messages
+        channel = self._typed(topic, "SceneUpdate")
+        pts = np.asarray(points, dtype=np.float64)
+        seen = np.isfinite(pts).all(axis=-1)
+        colour = m.Color(r=color[0], g=color[1], b=color[2], a=color[3])
+        size = m.Vector3(x=2 * radius_m, y=2 * radius_m, z=2 * radius_m)
+        identity = m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        spheres = [
+            m.SpherePrimitive(pose=m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=identity), size=size,
+                              color=colour)  # fmt: skip
+            for p in pts[seen].tolist()
+        ]
+        index = {n: i for i, n in enumerate(names)}
+        ends = [(index[a], index[b]) for a, b in bones if a in index and b in index and seen[index[a]] and seen[index[b]]]
+        line_points = [m.Point3(x=p[0], y=p[1], z=p[2]) for i, j in ends for p in (pts[i].tolist(), pts[j].tolist())]
+        lines = [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, pose=m.Pose(orientation=identity),
+                                 thickness=radius_m, points=line_points, color=colour)] if line_points else []  # fmt: skip
+        ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
+        entity = m.SceneEntity(timestamp=ts, frame_id="world", id=entity_id, spheres=spheres, lines=lines)
+        channel.log(m.SceneUpdate(entities=[entity]), log_time=int(log_time_ns))
+        self.counts[topic] += 1
+
+    def write_scene(self, topic: str, log_time_ns: int, entities: Sequence[Mapping[str, Any]]) -> None:
+        """Scene entities as one `foxglove.SceneUpdate`, from plain descriptions (no Foxglove types needed)::
+
+            {"id": "body:hip", "frame_id": "hip",          # a /tf child frame: the entity moves with it
+             "frame_locked": True,                          # default True
+             "primitives": [{"shape": "capsule",           # box sphere ellipsoid cylinder capsule mesh
+                             "position": [x, y, z], "quaternion_wxyz": [w, x, y, z],   # in frame_id
+                             "size": [sx, sy, sz],          # full extents, m: box edges; sphere/ellipsoid
+                                                            # diameters; cylinder/capsule: diameter, diameter,
+                                                            # length of the straight part (capsules get two caps)
+                             "color": [r, g, b, a],
+                             "vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}]}   # mesh only
+
+        Entities live until replaced (lifetime 0): write the geometry once, at the first frame."""
+        m = self._foxglove.messages
+        channel = self._typed(topic, "SceneUpdate")
+        ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
+        out = []
+        for entity in entities:
+            parts: dict[str, list[Any]] = {"cubes": [], "spheres": [], "cylinders": [], "triangles": []}
+            for p in entity.get("primitives", ()):
+                _add_primitive(m, parts, p)
+            out.append(m.SceneEntity(timestamp=ts, frame_id=str(entity["frame_id"]), id=str(entity["id"]),
+                                     frame_locked=bool(entity.get("frame_locked", True)), **parts))  # fmt: skip
+        channel.log(m.SceneUpdate(entities=out), log_time=int(log_time_ns))
+        self.counts[topic] += 1
+
     def close(self) -> None:
         if not self._closed:
-            self._writer.finish()
-            self._fh.close()
             self._closed = True
+            for _name, channel in self._channels.values():
+                channel.close()
+            self._writer.close()
 
     def __enter__(self) -> McapSink:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _add_primitive(m: Any, parts: dict[str, list[Any]], p: Mapping[str, Any]) -> None:
+    shape = p.get("shape")
+    if shape not in SHAPES:
+        raise ValueError(f"scene primitive shape must be one of {SHAPES}, not {shape!r}")
+    pos = [float(v) for v in p.get("position", (0.0, 0.0, 0.0))]
+    w, x, y, z = (float(v) for v in p.get("quaternion_wxyz", (1.0, 0.0, 0.0, 0.0)))
+    r, g, b, a = (float(v) for v in p.get("color", (0.8, 0.8, 0.8, 1.0)))
+    colour = m.Color(r=r, g=g, b=b, a=a)
+    rotation = m.Quaternion(x=x, y=y, z=z, w=w)
+    pose = m.Pose(position=m.Vector3(x=pos[0], y=pos[1], z=pos[2]), orientation=rotation)
+    if shape == "mesh":
+        vertices = np.asarray(p["vertices"], dtype=np.float64).reshape(-1, 3).tolist()
+        faces = np.asarray(p["faces"], dtype=np.int64).reshape(-1).tolist()
+        parts["triangles"].append(m.TriangleListPrimitive(pose=pose, points=[m.Point3(x=v[0], y=v[1], z=v[2]) for v in vertices],
+                                                          color=colour, indices=faces))  # fmt: skip
+        return
+    sx, sy, sz = (float(v) for v in p["size"])
+    if shape == "box":
+        parts["cubes"].append(m.CubePrimitive(pose=pose, size=m.Vector3(x=sx, y=sy, z=sz), color=colour))
+    elif shape in ("sphere", "ellipsoid"):
+        parts["spheres"].append(m.SpherePrimitive(pose=pose, size=m.Vector3(x=sx, y=sy, z=sz), color=colour))
+    else:
+        parts["cylinders"].append(m.CylinderPrimitive(pose=pose, size=m.Vector3(x=sx, y=sy, z=sz), bottom_scale=1.0,
+                                                      top_scale=1.0, color=colour))  # fmt: skip
+        if shape == "capsule":  # the two caps, at ±length/2 along the primitive's own z axis
+            axis = _rotate((w, x, y, z), (0.0, 0.0, sz / 2))
+            for sign in (1.0, -1.0):
+                centre = m.Vector3(x=pos[0] + sign * axis[0], y=pos[1] + sign * axis[1], z=pos[2] + sign * axis[2])
+                parts["spheres"].append(m.SpherePrimitive(pose=m.Pose(position=centre, orientation=rotation),
+                                                          size=m.Vector3(x=sx, y=sy, z=sx), color=colour))  # fmt: skip
+
+
+def _rotate(q_wxyz: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    w, x, y, z = q_wxyz
+    vx, vy, vz = v
+    # v' = v + 2 q_vec × (q_vec × v + w v)
+    cx, cy, cz = y * vz - z * vy + w * vx, z * vx - x * vz + w * vy, x * vy - y * vx + w * vz
+    return (vx + 2 * (y * cz - z * cy), vy + 2 * (z * cx - x * cz), vz + 2 * (x * cy - y * cx))
 
 
 def read_topics(path: str | os.PathLike[str]) -> Counter[str]:

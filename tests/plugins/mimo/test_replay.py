@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from egosim.calibration import BodyCalibration
 from egosim.plugin import Motion
-from egosim.streams import McapSink
+from egosim.streams import McapSink, iter_messages
 from egosim.testing.motions import supine_motion
 from egosim.testing.services import unavailable
 from egosim_mimo.replay import limit_proximity
 from egosim_mimo.runtime import MimoEmbodiment
-from mcap.reader import make_reader
 
 
 def _render_available() -> str | None:
@@ -49,9 +46,8 @@ def replayed(tmp_path_factory):
     with McapSink(path) as sink:
         details = emb.replay(retargeted, modalities, sink)
     messages: dict[str, list] = {}
-    with open(path, "rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages():
-            messages.setdefault(channel.topic, []).append(json.loads(message.data))
+    for topic, _t, message in iter_messages(path):  # JSON and protobuf (/tf, /vision/…) channels alike
+        messages.setdefault(topic, []).append(message)
     return emb, retargeted, details, messages, reason
 
 
@@ -119,11 +115,14 @@ def test_vision_images_and_fixation(replayed):
     emb, _, details, messages, reason = replayed
     if reason:
         unavailable(reason)  # the setup command installs EGL: in CI this must run
-    left = messages["/vision/left"]
-    assert len(left) == len(messages["/tf"]) and left[0]["width"] == 32 and left[0]["height"] == 24
-    import base64
+    import io
 
-    img = np.frombuffer(base64.b64decode(left[3]["data"]), dtype=np.uint8).reshape(24, 32, 3)
+    from PIL import Image
+
+    left = messages["/vision/left"]
+    assert len(left) == len(messages["/tf"]) and left[0]["format"] == "png"  # foxglove.CompressedImage
+    img = np.asarray(Image.open(io.BytesIO(left[3]["data"])))
+    assert img.shape == (24, 32, 3)
     assert img.std() > 1.0  # not a blank frame
     assert details["vision"]["fixate"] == "right_hand"
 

@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from egosim.plugin import Retargeted
-from mcap.reader import make_reader
 
 
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory, files, kin):
     from egosim.calibration import BodyCalibration
-    from egosim.streams import McapSink
+    from egosim.streams import McapSink, iter_messages
     from egosim_pycub.kinematics import BODY_JOINTS
     from egosim_pycub.runtime import PyCubEmbodiment
 
@@ -40,9 +37,8 @@ def replayed(tmp_path_factory, files, kin):
     finally:
         body.close()
     messages: dict[str, list] = {}
-    with open(out, "rb") as fh:
-        for _, channel, message in make_reader(fh).iter_messages():
-            messages.setdefault(channel.topic, []).append(json.loads(message.data))
+    for topic, _t, message in iter_messages(out):  # JSON and protobuf (/tf, /vision/…) channels alike
+        messages.setdefault(topic, []).append(message)
     return details, messages, q
 
 
@@ -53,7 +49,7 @@ def test_topics_and_counts(replayed):
     assert len(messages["/vision/anaglyph"]) == 1
     assert details["taxels"] == 4326 and details["physics_substeps"] == 8
     assert (
-        details["vision_renderer"] == "tiny" and details["vision_mesh_mm"] == 5.0 and details["solver_iterations"] == 50
+        details["vision_renderer"] == "mujoco" and details["vision_mesh_mm"] == 5.0 and details["solver_iterations"] == 50
     )
 
 
