@@ -195,9 +195,9 @@ class HandViews:
     palm's area at the hand box's centre, projected by the eye's pinhole camera, and one `mj_ray` per eye and
     hand for occlusion (the head carrying the eyes is left out of the ray)."""
 
-    def __init__(self, m: mujoco.MjModel, image_size: int) -> None:
+    def __init__(self, m: mujoco.MjModel, width: int, height: int) -> None:
         self.m = m
-        self.size = int(image_size)
+        self.width, self.height = int(width), int(height)
         self.eyes = [(name, m.camera(cam).id, float(m.cam_fovy[m.camera(cam).id])) for name, cam in EYES]
         self.head = m.body("head").id
         self.hands = []
@@ -227,7 +227,7 @@ class HandViews:
             # one mj_ray per hand: mj_multiRay prepares every geom first and costs ~6x more for two rays
             for limb, geom, members, radius in self.hands:
                 centre = geom_xpos[geom]
-                view = hand_in_view(pos, rot, fovy, self.size, self.size, centre, radius)
+                view = hand_in_view(pos, rot, fovy, self.width, self.height, centre, radius)
                 hit = mujoco.mj_ray(m, d, pos, centre - pos, SOLID_GROUPS, 1, self.head, self._hit)
                 first = int(self._hit[0])
                 view["occluded"] = hit >= 0 and first >= 0 and int(body_of[first]) not in members

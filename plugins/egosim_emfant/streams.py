@@ -56,7 +56,7 @@ def write_streams(
     contacts = ContactMessages(m) if "touch" in modalities else None
     hand_views = None
     if ("vision" in modalities or "touch" in modalities) and HandViews.available(m):
-        hand_views = HandViews(m, int(options["vision_size"]))
+        hand_views = HandViews(m, int(options["vision_width"]), int(options["vision_height"]))
     muscle_names = [m.actuator(i).name for i in range(sim.n_muscles)]
     specific_force = interval_specific_force(m, rec) if "vestibular" in modalities else None
     active_total = 0
@@ -163,13 +163,14 @@ def interval_specific_force(m: mujoco.MjModel, rec: Recording, site: str = "vest
 def _vision_setup(m, modalities, options, rec, details):
     if "vision" not in modalities:
         return None, 1
-    size = int(options["vision_size"])
-    if not (8 <= size <= 1000):
+    width, height = int(options["vision_width"]), int(options["vision_height"])
+    if not (8 <= width <= 1000 and 8 <= height <= 1000):
         from egosim.errors import InputError
 
-        raise InputError(f"option vision_size must be between 8 and 1000 pixels, got {size}")
+        raise InputError(f"options vision_width and vision_height must be between 8 and 1000 pixels, got {width} "
+                         f"and {height}")
     try:
-        renderer = _renderer(m, size)
+        renderer = _renderer(m, width, height)
     except Exception as exc:  # no GL at all: say so, keep the other streams
         details["vision"] = (
             f"skipped: no OpenGL context ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl before "
@@ -180,16 +181,16 @@ def _vision_setup(m, modalities, options, rec, details):
     rate = options["vision_rate_hz"]
     out_rate = 1.0 / max(float(np.median(np.diff(rec.out_times))) if len(rec.out_times) > 1 else 1.0, 1e-9)
     every = max(1, int(round(out_rate / float(rate)))) if rate else 1
-    details["vision"] = {"size": size, "fov_deg": 90, "every_nth_output_sample": every}
+    details["vision"] = {"width": width, "height": height, "fov_deg": 90, "every_nth_output_sample": every}
     return renderer, every
 
 
-def _renderer(m: mujoco.MjModel, size: int) -> mujoco.Renderer:
+def _renderer(m: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
     """An offscreen renderer. MuJoCo fixes its OpenGL backend at first import (MUJOCO_GL); switching it later
     can abort the process, so a failure here is reported instead of retried. The offscreen buffer is sized to
     the eye image (software GL clears and reads the whole buffer for every image)."""
-    m.vis.global_.offwidth = m.vis.global_.offheight = size
-    return mujoco.Renderer(m, size, size)
+    m.vis.global_.offwidth, m.vis.global_.offheight = width, height
+    return mujoco.Renderer(m, height, width)
 
 
 def _list(values: np.ndarray, digits: int) -> list[float]:

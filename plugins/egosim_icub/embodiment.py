@@ -61,7 +61,9 @@ def home_pose(config: SafetyConfig, names: Sequence[str] = BODY_JOINTS) -> np.nd
 
 
 def safety_config(options: Mapping[str, Any]) -> SafetyConfig:
-    config = SafetyConfig(**{k: options[k] for k in SafetyConfig.__dataclass_fields__ if k in options})
+    """The safety layer's settings from a job's options (the option `limit_margin_deg` is its `margin_deg`)."""
+    named = {**options, "margin_deg": options["limit_margin_deg"]} if "limit_margin_deg" in options else options
+    config = SafetyConfig(**{k: named[k] for k in SafetyConfig.__dataclass_fields__ if k in named})
     config.validate()
     return config
 

@@ -103,7 +103,7 @@ class Replayer:
         self.resting: Resting | None = None
         self.mattress = Mattress(stiffness_pa_per_m=float(options.get("mattress_stiffness_pa_per_m", 3.0e5)))
         if options["floor"]:
-            floor = options["floor_height"]
+            floor = options["floor_height_m"]
             m0 = body.compile()
             if options.get("rest", "height") != "off":
                 self.resting = rest_on_mattress(m0, qpos_hint, fps, still, self.mattress, floor,

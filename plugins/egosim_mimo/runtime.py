@@ -60,8 +60,8 @@ def check_options(options: Mapping[str, Any]) -> None:
     for key in ("floor", "self_touch_only", "confidence_weighting", "resolve_contacts"):
         if not isinstance(options[key], bool):
             raise InputError(f"option {key}={options[key]!r} for embodiment 'mimo' must be true or false")
-    if options["floor_height"] is not None:
-        number("floor_height", -1000, 1000)
+    if options["floor_height_m"] is not None:
+        number("floor_height_m", -1000, 1000)
     if options["rest"] not in REST_CHOICES:
         raise InputError(f"option rest={options['rest']!r} for embodiment 'mimo' must be one of {REST_CHOICES}")
     number("rest_max_tilt_deg", 0, 30)

@@ -6,4 +6,4 @@ from egosim.testing.conformance import EmbodimentConformance
 class TestEmfantConformance(EmbodimentConformance):
     plugin_name = "emfant"
     frames = 12
-    options = {"vision_size": 16}
+    options = {"vision_width": 16, "vision_height": 16}

@@ -138,7 +138,7 @@ def test_who_tables():
         anthro.who_weight_kg(3, "boy")
 
 
-@pytest.mark.parametrize("options", [{"floor_height": 0.01}, {"rest": "off"}, {"floor": False}])
+@pytest.mark.parametrize("options", [{"floor_height_m": 0.01}, {"rest": "off"}, {"floor": False}])
 def test_rest_options(options, tmp_path):
     """A given mattress height is kept (the rest still lifts each frame onto it); `rest: "off"` and no floor leave
     the root where the IK put it."""
@@ -154,7 +154,7 @@ def test_rest_options(options, tmp_path):
                                      session.names))  # fmt: skip
     with McapSink(tmp_path / "streams.mcap") as sink:
         details = emb.replay(retargeted, ["touch"], sink)
-    if "floor_height" in options:
+    if "floor_height_m" in options:
         assert details["rest"]["placement"] == "given" and details["floor_height_m"] == 0.01
         assert details["rest"]["corrected_frames"] > 0
     else:
