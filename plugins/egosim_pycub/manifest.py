@@ -46,7 +46,9 @@ MANIFEST = Manifest(
         "vision_height": 120,
         "vision_fov_deg": 55.7,  # vertical
         "vision_every": 1,  # render every n-th frame
-        "vision_renderer": "tiny",  # "tiny" (CPU TinyRenderer) or "egl" (PyBullet's EGL plugin; TinyRenderer if it fails)
+        # "mujoco" (the same meshes in MuJoCo's OpenGL renderer, ~2.5x cheaper than TinyRenderer on llvmpipe),
+        # "tiny" (PyBullet's CPU TinyRenderer) or "egl" (PyBullet's EGL plugin); TinyRenderer when the others fail
+        "vision_renderer": "mujoco",
         "vision_mesh_mm": 5.0,  # vertex-clustering cell of the visual meshes the eyes see; 0 = pyCub's full meshes
         "fixate": "none",  # "none", "left_hand" or "right_hand": eyes (tilt + pans) turn to look at it
         "anaglyph_frame": -1,  # frame index of the red-cyan anaglyph on /vision/anaglyph; -1 = middle frame

@@ -27,7 +27,7 @@ from .contacts import ContactFinder
 from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
 from .mattress import UndersideSampler, link_loads, rest_on_mattress, robot_weight
 from .skin import Skin
-from .vision import EyeCameras, FrustumCuller, HandViews, anaglyph, load_renderer, visual_boxes
+from .vision import EyeCameras, FrustumCuller, HandViews, MujocoEyes, anaglyph, load_renderer, visual_boxes
 
 FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
 _SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
@@ -75,6 +75,26 @@ class Replayer:
         self.contacts = ContactFinder(
             pb, self.client, self.robot, self.link_index, float(self.options["contact_distance"])
         )
+        self._scene: MujocoEyes | None = None  # the eyes' MuJoCo scene ("mujoco" renderer), built on first use
+        self._scene_warning: str | None = None
+
+    def _eye_scene(self, width: int, height: int, fov_deg: float) -> MujocoEyes | None:
+        """The MuJoCo eye scene for the "mujoco" renderer (None: another renderer, or MuJoCo could not render,
+        then TinyRenderer draws and the report says why)."""
+        if str(self.options.get("vision_renderer", "mujoco")) != "mujoco" or self._scene_warning is not None:
+            return None
+        scene = self._scene
+        if scene is not None and (scene.width, scene.height, scene.fov_deg) == (width, height, fov_deg):
+            return scene
+        if scene is not None:
+            scene.close()
+        self._scene = None
+        try:
+            self._scene = MujocoEyes(self._urdf_dir / "icub_full_pybullet.urdf", self.culler.links, self.link_index,
+                                     self.robot, width, height, fov_deg)  # fmt: skip
+        except Exception as exc:  # no OpenGL for MuJoCo here (or it refused the meshes): TinyRenderer instead
+            self._scene_warning = f"MuJoCo eye renderer unavailable ({type(exc).__name__}: {exc}); used TinyRenderer"
+        return self._scene
 
     # -- scene ---------------------------------------------------------------------------------------------
     def _add_floor(self, height: float) -> int:
@@ -187,11 +207,15 @@ class Replayer:
             skin = Skin(pb, c, self.robot, self.link_index, self.files.skin_clouds, float(o["skin_radius"]),
                         bool(o["self_touch_only"]), other_bodies=(self.floor,) if self.floor is not None else (),
                         surface=(self.floor, floor_h) if self.floor is not None else None)  # fmt: skip
-        cams = None
+        cams = scene = None
         if want & {"vision", "touch"} or o["fixate"] != "none":  # touch too: hand regard needs the eyes' poses
+            if "vision" in want or o["fixate"] != "none":
+                scene = self._eye_scene(int(o["vision_width"]), int(o["vision_height"]), float(o["vision_fov_deg"]))
+            if scene is not None:
+                scene.set_floor(self.floor, floor_h)
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
                               int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits,
-                              renderer=self._renderer[0], culler=self.culler)  # fmt: skip
+                              renderer=self._renderer[0], culler=self.culler, scene=scene)  # fmt: skip
         hand_views = (
             HandViews(pb, c, self.robot, self.link_index, cams)
             if cams is not None and want & {"vision", "touch"}
@@ -336,16 +360,17 @@ class Replayer:
                 "contact_frames": contact_frames, "contact_distance_m": float(o["contact_distance"]),
             })  # fmt: skip
         if cams is not None and "vision" in want:
+            renderer_name = "mujoco" if scene is not None else "egl" if self._renderer[1] is not None else "tiny"
             details.update(
                 {
                     "vision_resolution": [int(o["vision_width"]), int(o["vision_height"])],
                     "vision_seconds": round(t_vis, 3),
-                    "vision_renderer": "egl" if self._renderer[1] is not None else "tiny",
+                    "vision_renderer": renderer_name,
                     "vision_mesh_mm": float(o["vision_mesh_mm"]),
                 }
             )
-            if self._renderer[2]:
-                details["vision_renderer_warning"] = self._renderer[2]
+            if self._renderer[2] or self._scene_warning:
+                details["vision_renderer_warning"] = self._renderer[2] or self._scene_warning
             if fix_link is not None:
                 details["hand_visible_frames"] = int(stats["hand_visible_frames"])
         return details
@@ -370,6 +395,9 @@ class Replayer:
             })  # fmt: skip
 
     def close(self) -> None:
+        if self._scene is not None:
+            self._scene.close()
+            self._scene = None
         if self.client is not None and pb.isConnected(self.client):
             pb.disconnect(self.client)
         self.client = None

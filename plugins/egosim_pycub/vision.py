@@ -1,17 +1,25 @@
-"""Headless binocular eye cameras from pyCub's `*_eye_pupil` links (TinyRenderer or EGL), gaze fixation, anaglyph.
+"""Headless binocular eye cameras from pyCub's `*_eye_pupil` links (MuJoCo, TinyRenderer or EGL), gaze fixation,
+anaglyph.
 
-pyCub's own eye view needs its Open3D window; headless we render with `getCameraImage`: the camera sits 3.5 cm
-in front of the pupil link origin (the pupil mesh is 3 cm in front of it) and looks along the pupil's gaze axis,
-with the head's up as the image up.
+pyCub's own eye view needs its Open3D window; headless we render offscreen: the camera sits 3.5 cm in front of the
+pupil link origin (the pupil mesh is 3 cm in front of it) and looks along the pupil's gaze axis, with the head's up
+as the image up.
 
-Renderers: PyBullet's CPU TinyRenderer, whose cost grows with the scene's triangle count (hence the simplified
-visual meshes, see `meshes`), or PyBullet's EGL renderer plugin (OpenGL). Without a GPU, EGL runs on Mesa's
-llvmpipe software rasteriser, about 3x slower than TinyRenderer on the same meshes, so TinyRenderer is the default.
+Renderers (`vision_renderer`):
+
+* "mujoco" (default): `MujocoEyes`, a MuJoCo scene built once from the same URDF visual meshes and colours (one
+  mocap body per link, the floor as a box), posed from PyBullet's link frames before each image and drawn by
+  MuJoCo's OpenGL renderer (EGL; Mesa's llvmpipe without a GPU) into a buffer of the eye's size, without shadows,
+  reflections or multisampling. About 2.5x cheaper per image than TinyRenderer on the same meshes and culling.
+* "tiny": PyBullet's CPU TinyRenderer (`getCameraImage`), whose cost grows with the scene's triangle count (hence
+  the simplified visual meshes, see `meshes`).
+* "egl": PyBullet's EGL renderer plugin; without a GPU it is ~3x slower than TinyRenderer.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -25,14 +33,15 @@ EYES = ("l_eye_pupil", "r_eye_pupil")
 PUPIL_OFFSET = 0.035  # metres in front of the pupil link origin
 
 
-RENDERERS = ("tiny", "egl")
+RENDERERS = ("mujoco", "tiny", "egl")
 
 
 def load_renderer(pb, client: int, choice: str) -> tuple[int, int | None, str | None]:
     """(getCameraImage renderer, EGL plugin id or None, warning or None) for `choice` in RENDERERS.
 
     "egl" loads PyBullet's eglRenderer plugin into this client; when that fails it falls back to TinyRenderer
-    and says why in the warning (the replay puts it in the report)."""
+    and says why in the warning (the replay puts it in the report). "mujoco" renders outside PyBullet
+    (`MujocoEyes`); TinyRenderer is its fallback."""
     if choice != "egl":
         return pb.ER_TINY_RENDERER, None, None
     spec = importlib.util.find_spec("eglRenderer")
@@ -150,10 +159,12 @@ class FrustumCuller:
             pos[self.base], quat[self.base] = p, q
         return pos, _quat_matrices(quat)
 
-    def visible(self, cam: np.ndarray, rot: np.ndarray, tan_x: float, tan_y: float) -> np.ndarray:
-        """(L,) whether each link's box may reach the view of a camera at `cam` with axes `rot` (see `camera`)."""
+    def visible(self, cam: np.ndarray, rot: np.ndarray, tan_x: float, tan_y: float,
+                frames: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
+        """(L,) whether each link's box may reach the view of a camera at `cam` with axes `rot` (see `camera`);
+        `frames`: `link_frames()` when the caller has them already."""
         tan_x, tan_y = 1.05 * tan_x, 1.05 * tan_y  # a margin: culling must never remove a visible pixel
-        pos, rots = self.link_frames()
+        pos, rots = self.link_frames() if frames is None else frames
         world = np.einsum("lij,lkj->lki", rots, self.boxes) + pos[:, None, :]  # (L, 8, 3)
         local = (world - cam) @ rot  # right, up, backwards
         x, y, d = local[..., 0], local[..., 1], -local[..., 2]
@@ -178,15 +189,184 @@ class FrustumCuller:
         self.apply(np.ones(len(self.links), dtype=bool))
 
 
+def link_visuals(urdf: Path, links: list[int], link_index: dict[str, int]) -> list[list[dict]]:
+    """Per link of `links` (link indices), its `<visual>` meshes in the URDF the replay loaded: mesh file, scale,
+    origin (xyz, rpy) and colour."""
+    by_index = {i: name for name, i in link_index.items()}
+    nodes = {link.get("name"): link for link in ET.parse(urdf).getroot().iter("link")}
+    out = []
+    for index in links:
+        visuals = []
+        for vis in nodes[by_index[index]].findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            if mesh is None:
+                continue
+            origin = vis.find("origin")
+            colour = vis.find("material/color")
+            visuals.append({
+                "file": mesh.get("filename", ""),
+                "scale": [float(x) for x in mesh.get("scale", "1 1 1").split()],
+                "xyz": [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()],
+                "rpy": [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()],
+                "rgba": [float(x) for x in (colour.get("rgba") if colour is not None else "1 1 1 1").split()],
+            })  # fmt: skip
+        out.append(visuals)
+    return out
+
+
+FLOOR_RGBA = (0.55, 0.55, 0.6, 1.0)  # the replay's floor box (`Replayer._add_floor`)
+FLOOR_HALF = (5.0, 5.0, 0.01)
+_HIDDEN_GROUP = 5  # geom group of links culled for the current image (not drawn)
+
+
+class MujocoEyes:
+    """The eyes' scene as a MuJoCo model, built once from the replay's URDF; renders one eye image per call.
+
+    Every link with visual meshes (`links`, link indices, as `FrustumCuller` lists them) becomes a mocap body
+    holding its meshes at their `<visual><origin>`, with the URDF colours; the floor is a box like the replay's.
+    Before each image the bodies take the link frames PyBullet computed (`render`'s `frames`), so the image is
+    the simulated robot's own view of its body and the floor. Links `show` marks out of view are moved to a geom
+    group that is not drawn. The scene is lit by a headlight and a light from above; no shadows, reflections,
+    skybox or multisampling (software GL spends most of its time on them). The background is white, as
+    TinyRenderer's. The segmentation mask uses PyBullet's encoding (body + ((link + 1) << 24), −1 for nothing).
+    """
+
+    def __init__(self, urdf: Path, links: list[int], link_index: dict[str, int], robot: int, width: int,
+                 height: int, fov_deg: float) -> None:  # fmt: skip
+        from egosim.rendering import choose_mujoco_gl
+        from scipy.spatial.transform import Rotation
+
+        choose_mujoco_gl()  # before MuJoCo's first import (the CLI and the registry have done it already)
+        import mujoco
+        from mujoco.rendering.classic import gl_context
+
+        backend = getattr(gl_context, "GLContext", None)
+        if backend is None or (backend.__module__.endswith("glfw") and not os.environ.get("DISPLAY")):
+            # GLFW without a display aborts the process instead of raising: refused before trying
+            raise RuntimeError(f"no offscreen OpenGL backend for MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL')})")
+        self.mujoco = mujoco
+        self.renderer = None
+        self.links, self.robot = list(links), robot
+        self.width, self.height, self.fov_deg = int(width), int(height), float(fov_deg)
+        assets, bodies, owner = [], [], []
+        meshes: dict[tuple[str, tuple[float, ...]], str] = {}
+        for k, visuals in enumerate(link_visuals(urdf, self.links, link_index)):
+            geoms = []
+            for vis in visuals:
+                key = (vis["file"], tuple(vis["scale"]))
+                if key not in meshes:
+                    meshes[key] = f"mesh{len(meshes)}"
+                    assets.append(f'<mesh name="{meshes[key]}" file="{vis["file"]}" scale="{_fmt(vis["scale"])}"/>')
+                quat = Rotation.from_euler("xyz", vis["rpy"]).as_quat()[[3, 0, 1, 2]]
+                geoms.append(f'<geom type="mesh" mesh="{meshes[key]}" pos="{_fmt(vis["xyz"])}" quat="{_fmt(quat)}" '
+                             f'rgba="{_fmt(vis["rgba"])}"/>')  # fmt: skip
+                owner.append(k)
+            bodies.append(f'<body name="link{k}" mocap="true">{"".join(geoms)}</body>')
+        xml = f"""<mujoco model="icub_eyes">
+  <compiler inertiafromgeom="false"/>
+  <statistic extent="1" center="0 0 0"/>
+  <visual>
+    <map znear="{NEAR}" zfar="{4 * FAR}"/>
+    <quality shadowsize="0" offsamples="0"/>
+    <global offwidth="{self.width}" offheight="{self.height}"/>
+    <headlight ambient="0.55 0.55 0.55" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="flat" rgb1="1 1 1" rgb2="1 1 1" width="8" height="8"/>
+    {"".join(assets)}
+  </asset>
+  <worldbody>
+    <light directional="true" dir="0.3 0.2 -1" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
+    <body name="floor" mocap="true" pos="0 0 -100">
+      <geom type="box" size="{_fmt(FLOOR_HALF)}" rgba="{_fmt(FLOOR_RGBA)}"/>
+    </body>
+    {"".join(bodies)}
+    <body name="eye" mocap="true"><camera name="eye" fovy="{float(fov_deg)}"/></body>
+  </worldbody>
+</mujoco>"""
+        self.model = m = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(m)
+        self.link_mocap = np.array([m.body_mocapid[m.body(f"link{k}").id] for k in range(len(self.links))])
+        self.floor_mocap = int(m.body_mocapid[m.body("floor").id])
+        self.eye_mocap = int(m.body_mocapid[m.body("eye").id])
+        self.link_geoms = np.flatnonzero(m.geom_bodyid != m.body("floor").id)  # in `owner` order
+        self.geom_owner = np.array(owner, dtype=int)
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[_HIDDEN_GROUP] = 0
+        self.renderer = mujoco.Renderer(m, self.height, self.width)
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_HAZE):
+            self.renderer.scene.flags[flag] = 0
+        # segmentation lookup, indexed by geom id + 1 (0: nothing): PyBullet's body + ((link + 1) << 24)
+        self.seg_lut = np.full(m.ngeom + 1, -1, dtype=np.int64)
+        self.seg_lut[1 + self.link_geoms] = [robot + ((self.links[k] + 1) << 24) for k in self.geom_owner]
+        self.floor_geom = int(np.flatnonzero(m.geom_bodyid == m.body("floor").id)[0])
+        self.images = 0
+
+    def set_floor(self, body: int | None, top: float | None = None) -> None:
+        """The floor box (PyBullet body id `body`, top at world z `top`), or none."""
+        self.data.mocap_pos[self.floor_mocap] = [0.0, 0.0, (top - FLOOR_HALF[2]) if body is not None else -100.0]
+        self.seg_lut[1 + self.floor_geom] = body if body is not None else -1
+
+    def render(self, frames: tuple[np.ndarray, np.ndarray], cam: np.ndarray, rot: np.ndarray,
+               show: np.ndarray | None = None, segmentation: bool = False):  # fmt: skip
+        """RGB (H, W, 3) uint8 from a camera at `cam` with axes `rot` (right, up, backwards), the links at
+        `frames` ((L, 3) positions, (L, 3, 3) rotations of their URDF frames); with `segmentation` also the mask."""
+        mujoco, m, d = self.mujoco, self.model, self.data
+        pos, rots = frames
+        d.mocap_pos[self.link_mocap] = pos
+        d.mocap_quat[self.link_mocap] = _matrix_quats(rots)
+        d.mocap_pos[self.eye_mocap] = cam
+        d.mocap_quat[self.eye_mocap] = _matrix_quats(rot[None])[0]
+        shown = np.ones(len(self.links), dtype=bool) if show is None else np.asarray(show, dtype=bool)
+        m.geom_group[self.link_geoms] = np.where(shown[self.geom_owner], 0, _HIDDEN_GROUP)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+        self.renderer.update_scene(d, camera="eye", scene_option=self.option)
+        rgb = self.renderer.render().copy()
+        self.images += 1
+        if not segmentation:
+            return rgb
+        self.renderer.enable_segmentation_rendering()
+        try:
+            self.renderer.update_scene(d, camera="eye", scene_option=self.option)
+            seg = self.renderer.render()
+        finally:
+            self.renderer.disable_segmentation_rendering()
+        ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        return rgb, self.seg_lut[ids + 1]
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.9g}" for v in values)
+
+
+def _matrix_quats(rots: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions w x y z of (N, 3, 3) rotation matrices."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rots).as_quat()[:, [3, 0, 1, 2]]
+
+
 class EyeCameras:
     """Renders both eyes of a PyBullet robot; `fixate(target)` turns eyes_tilt and the two pans towards a point."""
 
     def __init__(self, pb, client: int, robot: int, link_index: dict[str, int], joint_index: dict[str, int],
                  width: int, height: int, fov_deg: float, limits: dict[str, tuple[float, float]],
-                 renderer: int | None = None, culler: FrustumCuller | None = None) -> None:  # fmt: skip
+                 renderer: int | None = None, culler: FrustumCuller | None = None,
+                 scene: MujocoEyes | None = None) -> None:  # fmt: skip
+        """`scene`: render with MuJoCo (`MujocoEyes`, which needs `culler` for the link frames) instead of
+        PyBullet's `renderer`."""
         self.pb, self.client, self.robot = pb, client, robot
         self.culler = culler  # hides links out of each eye's view before it renders (None: renders everything)
         self.renderer = pb.ER_TINY_RENDERER if renderer is None else renderer
+        if scene is not None and (culler is None or culler.links != scene.links):
+            raise ValueError("MujocoEyes needs the FrustumCuller whose links it was built with")
+        self.scene = scene
         self.links = [link_index[e] for e in EYES]
         self.joint_index = joint_index
         self.width, self.height, self.fov_deg = width, height, float(fov_deg)
@@ -221,6 +401,11 @@ class EyeCameras:
         """RGB (H, W, 3) uint8 of one eye; with `segmentation` also the (H, W) PyBullet object/link mask."""
         pb = self.pb
         cam, rot = self.camera(eye)
+        if self.scene is not None:
+            frames = self.culler.link_frames()
+            show = self.culler.visible(cam, rot, self.tan_x, self.tan_y, frames)
+            self.culler.hidden_images += int((~show).sum())
+            return self.scene.render(frames, cam, rot, show, segmentation)
         if self.culler is not None:
             self.culler.apply(self.culler.visible(cam, rot, self.tan_x, self.tan_y))
         view = pb.computeViewMatrix(

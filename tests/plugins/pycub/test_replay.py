@@ -48,9 +48,8 @@ def test_topics_and_counts(replayed):
         assert len(messages[topic]) == len(q), topic
     assert len(messages["/vision/anaglyph"]) == 1
     assert details["taxels"] == 4326 and details["physics_substeps"] == 8
-    assert (
-        details["vision_renderer"] == "mujoco" and details["vision_mesh_mm"] == 5.0 and details["solver_iterations"] == 50
-    )
+    assert details["vision_renderer"] == "mujoco" and details["vision_mesh_mm"] == 5.0
+    assert details["solver_iterations"] == 50
 
 
 def test_tracking_and_proprioception(replayed):

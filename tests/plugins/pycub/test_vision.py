@@ -187,3 +187,89 @@ def test_default_eyes_have_the_icubs_field_of_view(replayer):
         assert len(rows) > 3, (right, up)
         assert cols.mean() + 0.5 == pytest.approx(width / 2 + focal * x, abs=1.0), (right, up)
         assert rows.mean() + 0.5 == pytest.approx(height / 2 - focal * y, abs=1.0), (right, up)
+
+
+def _mujoco_scene(replayer, width, height, fov):
+    scene = replayer._eye_scene(width, height, fov)
+    if scene is None:  # EGL/Mesa are installed by the setup command: in CI this must run
+        unavailable(f"MuJoCo cannot render here: {replayer._scene_warning}")
+    return scene
+
+
+def _agreement(seg: np.ndarray, other: np.ndarray) -> float:
+    """Fraction of pixels whose label `other` has within one pixel (rasterisers differ on edge pixels)."""
+    padded = np.pad(other, 1, constant_values=-2)
+    h, w = seg.shape
+    near = np.stack([padded[i : i + h, j : j + w] for i in range(3) for j in range(3)])
+    return float((near == seg[None]).any(axis=0).mean())
+
+
+def test_mujoco_eyes_see_what_tinyrenderer_sees(replayer, pose):
+    """The default renderer (#23) draws the same robot, floor and view as TinyRenderer: per pixel the same link
+    (or floor, or nothing) up to one pixel at edges in >= 99 % of the pixels of every image, the fixated hand as
+    large as TinyRenderer has it, and the hand's own pixels differ from the arm lowered."""
+    from egosim_pycub.vision import EyeCameras
+
+    c = replayer.client
+    floor = replayer._add_floor(0.3)
+    scene = _mujoco_scene(replayer, 64, 48, 55.7)
+    scene.set_floor(floor, 0.3)
+    try:
+        args = (pb, c, replayer.robot, replayer.link_index, replayer.joint_index, 64, 48, 55.7, replayer.limits)
+        mj = EyeCameras(*args, culler=replayer.culler, scene=scene)
+        tiny = EyeCameras(*args)
+        root = np.array([0.0, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0])
+        hand_ids = [replayer.robot + ((replayer.link_index[n] + 1) << 24) for n in replayer.link_index
+                    if n.startswith("l_hand")]  # fmt: skip
+        seen = 0
+        for q in (pose(l_shoulder_pitch=-60, l_shoulder_roll=30, l_elbow=100),
+                  pose(l_shoulder_pitch=-30, l_shoulder_roll=20, l_elbow=60, l_hip_pitch=60)):  # fmt: skip
+            replayer._set_pose(root, q, eyes=np.zeros(3))
+            hand = np.array(pb.getLinkState(replayer.robot, replayer.link_index["l_hand"], computeForwardKinematics=1,
+                                            physicsClientId=c)[0])  # fmt: skip
+            mj.fixate(hand)
+            for eye in (0, 1):
+                rgb, seg = mj.render(eye, segmentation=True)
+                rgb_t, seg_t = tiny.render(eye, segmentation=True)
+                assert rgb.shape == rgb_t.shape == (48, 64, 3) and rgb.dtype == np.uint8
+                assert _agreement(seg, seg_t) >= 0.99 and _agreement(seg_t, seg) >= 0.99
+                assert (seg == seg_t).mean() >= 0.9
+                assert np.isin(seg, floor).any() == np.isin(seg_t, floor).any()
+                in_hand = np.isin(seg, hand_ids)
+                seen += int(in_hand.sum() > 50)
+                assert abs(int(in_hand.sum()) - int(np.isin(seg_t, hand_ids).sum())) <= 0.25 * in_hand.sum() + 5
+        assert seen >= 3
+        replayer._set_pose(root, pose(l_shoulder_roll=30), eyes=None)
+        lowered = mj.render(0)
+        diff = np.abs(rgb.astype(int) - lowered.astype(int)).sum(axis=2)
+        if in_hand.any():
+            assert diff[in_hand].mean() > 30
+    finally:
+        scene.set_floor(None)
+        pb.removeBody(floor, physicsClientId=c)
+        replayer.culler.restore()
+
+
+def test_mujoco_eyes_need_their_culler(replayer):
+    from egosim_pycub.vision import EyeCameras
+
+    scene = _mujoco_scene(replayer, 64, 48, 55.7)
+    with pytest.raises(ValueError, match="FrustumCuller"):
+        EyeCameras(pb, replayer.client, replayer.robot, replayer.link_index, replayer.joint_index, 64, 48, 55.7,
+                   replayer.limits, scene=scene)  # fmt: skip
+
+
+def test_mujoco_failure_falls_back_to_tinyrenderer_with_a_warning(files, kin, monkeypatch):
+    import egosim_pycub.replay as replay
+    from egosim_pycub.manifest import MANIFEST
+
+    def refusing(*_, **__):
+        raise RuntimeError("no offscreen OpenGL backend for MuJoCo")
+
+    monkeypatch.setattr(replay, "MujocoEyes", refusing)
+    rep = replay.Replayer(files, kin, MANIFEST.default_options)
+    try:
+        assert rep._eye_scene(64, 48, 55.7) is None
+        assert "MuJoCo" in rep._scene_warning and "TinyRenderer" in rep._scene_warning
+    finally:
+        rep.close()
