@@ -104,6 +104,14 @@ class PyCubEmbodiment(Embodiment):
         """iCub's links cut into TinyTouch's locations (`bodymap`); contacts on /touch/contacts use these names."""
         return icub_body_map()
 
+    def scene(self, retargeted: Retargeted) -> list[dict[str, Any]] | None:
+        """The robot's visual meshes in their links' /tf frames (``/scene/body``), from the replayed URDF."""
+        if self._replayer is None:
+            return None
+        from .scene import urdf_entities
+
+        return urdf_entities(self._replayer._urdf_dir / "icub_full_pybullet.urdf", set(self._replayer.tf_links))
+
     # -- replay ------------------------------------------------------------------------------------------
     def replay(
         self,
