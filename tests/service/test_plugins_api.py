@@ -68,3 +68,22 @@ def test_allow_list_disables_other_plugins(embedded, stick_plugin, session_file,
     finally:
         monkeypatch.delenv("EGOSIM_PLUGINS")
         registry.refresh()
+
+
+def test_option_schemas_are_in_the_openapi_document(embedded, stick_plugin):
+    """Each installed plugin's options are a component of the served OpenAPI document (and of the committed one,
+    which `python -m egosim.api.openapi` writes the same way)."""
+    import json
+
+    from egosim.api.openapi import openapi_document
+    from egosim.api.routes.plugins import options_component
+
+    manifest = registry.get(stick_plugin).manifest
+    with embedded.client(lab=None) as client:
+        served = client.get("/openapi.json").json()["components"]["schemas"]
+    written = json.loads(openapi_document())["components"]["schemas"]
+    assert options_component("stick") == "StickOptions" and options_component("my-robot_2") == "MyRobot2Options"
+    for schemas in (served, written):
+        component = schemas["StickOptions"]
+        assert {k: v for k, v in component.items() if k not in ("title", "description")} == manifest.options_schema()
+    assert {name for name in written if name.endswith("Options")} >= {options_component(p) for p in registry.available()}

@@ -63,6 +63,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
         docs_url=None, redoc_url=None,  # no CDN pages: /docs is served from local files (install_docs)
     )
     install_docs(app)
+    plugins.install_option_schemas(app)  # each plugin's options as components/schemas/<Name>Options
     install_error_handlers(app)
     app.include_router(health.router)
     for module in (sessions, jobs, artifacts, plugins, reports, annotations, batches, analyses, views):

@@ -88,7 +88,10 @@ class JobCreate(BaseModel):
     session_id: str = Field(max_length=64)
     embodiment: str = Field(max_length=100)
     modalities: list[Modality] | None = Field(None, description="default: what the embodiment offers (CONTRACT §1)")
-    options: dict[str, Any] = Field(default_factory=dict, description="embodiment options (see GET /plugins)")
+    options: dict[str, Any] = Field(
+        default_factory=dict, description="embodiment options: the schema of each embodiment's is in GET /plugins "
+                                          "(options_schema) and in this document as components/schemas/<Name>Options "
+                                          "(e.g. MimoOptions)")
     frames: FrameRange | None = Field(None, description="retarget only frames [start, stop)")
     coding_id: str | None = Field(
         None, max_length=64,
