@@ -224,6 +224,18 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # broken plugins are shown in the table, not as warnings
         plugins = registry.discover()
+    if args.options:  # one plugin's options: what `--option` takes
+        manifest = registry.get(args.options).manifest
+        assert manifest is not None
+        if args.json:
+            print_json(manifest.options_schema())
+            return 0
+        for o in manifest.options:
+            also = f" (formerly {', '.join(o.aliases)})" if o.aliases else ""
+            print(f"{o.name}{also} = {json.dumps(o.default)}: {o.accepts()}")
+            if o.description:
+                print(f"    {o.description}")
+        return 0
     rows = [p.to_dict() for p in plugins]
     if args.json:
         print_json(rows)
@@ -330,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plugins", help="list embodiment plugins and their status")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--options", metavar="NAME", help="list the options of embodiment NAME (what `retarget --option` "
+                   "takes: type, default, range or choices, unit); with --json their JSON Schema")  # fmt: skip
     p.set_defaults(func=cmd_plugins)
 
     p = sub.add_parser("coding", help="expert self-touch codings (TinyTouch, Datavyu, plain CSV); see docs/codings.md")

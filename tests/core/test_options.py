@@ -178,3 +178,16 @@ def test_cli_a_wrongly_typed_or_out_of_range_option_exits_2_with_one_line(stick_
                      "--frames", "0:5", "--option", option])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and message in err, (option, code, err)
+
+
+def test_cli_lists_a_plugins_options(stick_plugin, capsys):
+    from egosim.cli import main
+
+    assert main(["plugins", "--options", stick_plugin]) == 0
+    out = capsys.readouterr().out
+    assert "bone_scale = 1.0: a number in (0, 10]" in out and "multiplies every segment's length" in out
+    assert main(["plugins", "--options", stick_plugin, "--json"]) == 0
+    schema = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert schema == json.loads(json.dumps(registry.get(stick_plugin).manifest.options_schema()))
+    assert main(["plugins", "--options", "no-such-plugin"]) == 2
+    assert "unknown embodiment 'no-such-plugin'" in capsys.readouterr().err
