@@ -110,8 +110,8 @@ class Replayer:
         The robot is bigger than the infant (it cannot be resized) but stands on the infant's hips, so the floor
         under the input would cut through it; instead it touches the robot's lowest mesh point in most frames.
         """
-        if self.options["floor_height"] is not None:
-            return float(self.options["floor_height"])
+        if self.options["floor_height_m"] is not None:
+            return float(self.options["floor_height_m"])
         c = self.client
         n = len(retargeted.joint_positions)
         probe_z = float(np.nanmin(retargeted.keypoints[..., 2])) - 2.0
@@ -128,11 +128,11 @@ class Replayer:
         return float(np.percentile(lowest, 5) - 0.002)
 
     def _rest_on_mattress(self, retargeted: Retargeted, fps: float):
-        """(Resting, sampler): the mattress placed from the motion (or at `floor_height`) and each frame's lift."""
+        """(Resting, sampler): the mattress placed from the motion (or at `floor_height_m`) and each frame's lift."""
         if self._sampler is None:  # reads the collision meshes once (~1 s)
             self._sampler = UndersideSampler(pb, self.client, self.robot, self._urdf_dir / "icub_full_pybullet.urdf",
                                              self.link_index)  # fmt: skip
-        given = self.options["floor_height"]
+        given = self.options["floor_height_m"]
 
         def pose(t: int) -> None:
             self._set_pose(retargeted.root_poses[t], retargeted.joint_positions[t])

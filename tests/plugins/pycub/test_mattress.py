@@ -70,7 +70,7 @@ def test_the_mattress_is_placed_under_the_robot_not_where_it_was_put(tmp_path, k
     low, _ = _replay(tmp_path, _supine(kin, z=0.3))
     high, _ = _replay(tmp_path, _supine(kin, z=0.5))
     assert high["floor_height_m"] - low["floor_height_m"] == pytest.approx(0.2, abs=1e-3)
-    given, _ = _replay(tmp_path, _supine(kin, z=0.3), floor_height=low["floor_height_m"] + 0.01)
+    given, _ = _replay(tmp_path, _supine(kin, z=0.3), floor_height_m=low["floor_height_m"] + 0.01)
     assert given["support"]["placement"] == "given"
     # a top 1 cm higher lifts the body by 1 cm: the rest does not depend on where the top is
     assert given["support"]["lift_mm_median"] - low["support"]["lift_mm_median"] == pytest.approx(10.0, abs=0.5)
