@@ -283,6 +283,61 @@ class EmbodimentConformance:
             if len(stamps) >= session.n_frames:  # a stream of every frame (or more often)
                 assert stamps[0] <= 1_000_000, f"{topic}: starts {stamps[0] / 1e9:.3f} s after the session"
 
+    def test_streams_are_foxglove_native(self, job, info, body_map):
+        """Every channel has a schema Foxglove uses: a typed Foxglove message (protobuf) or a JSON Schema with its
+        properties (never a bare ``{"type": "object"}``); the summary's counts match report.json; every message
+        decodes (`egosim.streams.iter_messages`); body poses, skeletons and eyes use Foxglove's messages; the
+        body's geometry (when the plugin has a `scene`) and the touch markers sit in /tf frames; the canonical
+        touch topics come with the contacts."""
+        from collections import Counter
+
+        from mcap.reader import make_reader
+
+        from egosim.plugin import CONTACTS_TOPIC, Embodiment
+        from egosim.streams import BODY_SCENE_TOPIC, iter_messages
+        from egosim.touch_streams import LOCATIONS_TOPIC, REGIONS_TOPIC, SCENE_TOPIC
+
+        report, out = job
+        with open(out / "streams.mcap", "rb") as fh:
+            summary = make_reader(fh).get_summary()
+        assert summary is not None and summary.statistics is not None, "streams.mcap lacks its summary section"
+        schemas: dict[str, str] = {}
+        for channel in summary.channels.values():
+            schema = summary.schemas.get(channel.schema_id)
+            assert schema is not None and schema.name, f"{channel.topic}: no schema"
+            schemas[channel.topic] = schema.name
+            if channel.message_encoding == "protobuf":
+                assert schema.encoding == "protobuf" and schema.name.startswith("foxglove."), channel.topic
+            else:
+                assert (channel.message_encoding, schema.encoding) == ("json", "jsonschema"), channel.topic
+                document = json.loads(schema.data)
+                assert document.get("type") == "object" and "properties" in document, f"{channel.topic}: bare schema"
+        by_topic = {c.topic: summary.statistics.channel_message_counts.get(i, 0) for i, c in summary.channels.items()}
+        assert by_topic == report["streams"]
+        messages: dict[str, list] = {}
+        for topic, _t, message in iter_messages(out / "streams.mcap"):
+            if topic in ("/tf", BODY_SCENE_TOPIC, SCENE_TOPIC):
+                messages.setdefault(topic, []).append(message)
+            else:
+                messages.setdefault(topic, []).append(None)
+        assert Counter({t: len(m) for t, m in messages.items()}) == Counter(report["streams"])
+        assert schemas["/tf"] == "foxglove.FrameTransforms"
+        for topic in ("/keypoints/input/skeleton", "/keypoints/retargeted/skeleton"):
+            assert schemas.get(topic) == "foxglove.SceneUpdate", topic
+        for topic in ("/vision/left", "/vision/right"):
+            assert topic not in schemas or schemas[topic] == "foxglove.CompressedImage", topic
+        frames = {t["child_frame_id"] for m in messages["/tf"] for t in m["transforms"]} | {"world"}
+        if info.manifest.load().scene is not Embodiment.scene:  # the plugin draws its body
+            [scene] = messages.get(BODY_SCENE_TOPIC, [None])
+            assert scene is not None and scene["entities"], "the plugin's scene() gave no /scene/body entities"
+            unknown = {e["frame_id"] for e in scene["entities"]} - frames
+            assert not unknown, f"/scene/body entities in frames /tf does not write: {sorted(unknown)}"
+        if CONTACTS_TOPIC in report["streams"] and body_map is not None:
+            for topic in (REGIONS_TOPIC, LOCATIONS_TOPIC, SCENE_TOPIC):
+                assert report["streams"].get(topic) == report["streams"][CONTACTS_TOPIC], topic
+            unknown = {e["frame_id"] for m in messages[SCENE_TOPIC] for e in m["entities"]} - frames
+            assert not unknown, f"/touch/scene markers in frames /tf does not write: {sorted(unknown)}"
+
     def test_vision_uses_the_contract_topics(self, job, info):
         report, _ = job
         offered = self.modalities if self.modalities is not None else info.manifest.modalities
