@@ -1,80 +1,28 @@
 """Fixtures for the dashboard tests: a real `egosim serve` subprocess (embedded default) and a real headless
-Chromium driven over the Chrome DevTools Protocol (its websocket; no selenium). Without Chromium the tests skip
+Chromium driven over the Chrome DevTools Protocol (egosim.testing.browser). Without Chromium the tests skip
 with the reason, unless EGOSIM_REQUIRE_SERVICES=1 (CI), where that is a failure."""
 
 from __future__ import annotations
 
-import base64
-import itertools
-import json
-import os
-import shutil
-import subprocess
-import time
 from collections.abc import Iterator
-from contextlib import ExitStack
-from dataclasses import dataclass
 from pathlib import Path
 
-import httpx
 import pytest
-from egosim.testing.services import egosim_command, free_port, unavailable
+from egosim.testing.browser import BrowserUnavailable, Page, Served, chromium, serve, tab, wait_for_job
+from egosim.testing.services import unavailable
 
-CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--disable-dev-shm-usage", "--window-size=1280,1000", "--remote-debugging-port=0",
-]
-
-
-
-
-# -- egosim serve ------------------------------------------------------------------------------------------
-@dataclass
-class Served:
-    url: str
-    key: str
-    env: dict[str, str]
-
-    def client(self) -> httpx.Client:
-        return httpx.Client(base_url=self.url, headers={"X-API-Key": self.key}, timeout=30)
+__all__ = ["Page", "Served"]
 
 
 @pytest.fixture(scope="session")
 def served(tmp_path_factory) -> Iterator[Served]:
     """`egosim serve` in its own process: SQLite under a temp EGOSIM_DATA_DIR, in-process worker, a free port."""
     data_dir = tmp_path_factory.mktemp("egosim-dashboard-data")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("EGOSIM_")}
-    env |= {"EGOSIM_DATA_DIR": str(data_dir), "EGOSIM_HEARTBEAT_S": "0.5"}
-    cli = egosim_command()
-    created = subprocess.run([*cli, "keys", "create", "--lab", "test"], env=env, capture_output=True, text=True,
-                             timeout=60, check=True)
-    key = created.stdout.strip().splitlines()[-1]
-    port = free_port()
-    log = open(data_dir / "serve.log", "wb")  # closed in the finally below
-    proc = subprocess.Popen([*cli, "serve", "--port", str(port), "--log-level", "warning"], env=env,
-                            stdout=log, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{url}/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"egosim serve did not come up: {(data_dir / 'serve.log').read_text()[-2000:]}")
-            time.sleep(0.2)
-        yield Served(url, key, env)
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+        with serve(data_dir) as server:
+            yield server
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
 
 
 @pytest.fixture(scope="session")
@@ -88,179 +36,25 @@ def session_file(tmp_path_factory) -> Path:
     return path
 
 
-# -- Chromium over the DevTools Protocol -------------------------------------------------------------------
-class JsError(AssertionError):
-    pass
-
-
-class Page:
-    """One browser tab, driven with CDP commands over its websocket (synchronous: one command at a time)."""
-
-    def __init__(self, ws_url: str) -> None:
-        from websockets.sync.client import connect
-
-        self._stack = ExitStack()
-        self.ws = self._stack.enter_context(connect(ws_url, max_size=64 * 1024 * 1024, open_timeout=10))
-        self.ids = itertools.count(1)
-        self.events: list[dict] = []
-        self.send("Page.enable")
-        self.send("Runtime.enable")
-        self.send("Log.enable")  # CSP violations and other browser complaints arrive as Log entries
-
-    def send(self, method: str, **params) -> dict:
-        msg_id = next(self.ids)
-        self.ws.send(json.dumps({"id": msg_id, "method": method, "params": params}))
-        while True:
-            msg = json.loads(self.ws.recv(timeout=30))
-            if msg.get("id") == msg_id:
-                if "error" in msg:
-                    raise RuntimeError(f"{method}: {msg['error']}")
-                return msg.get("result", {})
-            self.events.append(msg)  # console messages, exceptions, load events: kept for diagnosis
-
-    def eval(self, expression: str):
-        result = self.send("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
-        if "exceptionDetails" in result:
-            raise JsError(f"{expression!r}: {result['exceptionDetails'].get('exception', {}).get('description')}")
-        return result["result"].get("value")
-
-    def goto(self, url: str) -> None:
-        self.send("Page.navigate", url=url)
-        self.wait_for("document.readyState === 'complete'")
-
-    def wait_for(self, expression: str, timeout: float = 30.0):
-        """Poll a JS expression until it is truthy; returns its value."""
-        deadline = time.monotonic() + timeout
-        while True:
-            value = self.eval(expression)
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out waiting for {expression!r}; page text: {self.text()[:1500]!r}; "
-                                     f"console: {self.console()[-10:]}")
-            time.sleep(0.1)
-
-    def text(self, selector: str = "body") -> str:
-        return self.eval(f"document.querySelector({json.dumps(selector)})?.innerText ?? ''")
-
-    def type_into(self, selector: str, text: str) -> None:
-        """Focus the field and type as a user would (Input.insertText), replacing what was there."""
-        self.eval(f"(e => {{ e.focus(); e.select?.(); }})(document.querySelector({json.dumps(selector)}))")
-        self.send("Input.insertText", text=text)
-
-    def click(self, selector: str) -> None:
-        """A real mouse click in the middle of the element (scrolled into view first)."""
-        box = self.wait_for(
-            f"(e => {{ if (!e) return null; e.scrollIntoView({{block: 'center'}}); const r = e.getBoundingClientRect();"
-            f" return r.width && r.height ? [r.x + r.width / 2, r.y + r.height / 2] : null; }})"
-            f"(document.querySelector({json.dumps(selector)}))")
-        for kind in ("mousePressed", "mouseReleased"):
-            self.send("Input.dispatchMouseEvent", type=kind, x=box[0], y=box[1], button="left", clickCount=1)
-
-    def set_file(self, selector: str, path: Path) -> None:
-        root = self.send("DOM.getDocument")["root"]["nodeId"]
-        node = self.send("DOM.querySelector", nodeId=root, selector=selector)["nodeId"]
-        assert node, f"no {selector} on the page"
-        self.send("DOM.setFileInputFiles", nodeId=node, files=[str(path)])
-
-    def screenshot(self, path: Path) -> Path:
-        data = self.send("Page.captureScreenshot", format="png", captureBeyondViewport=True)["data"]
-        path.write_bytes(base64.b64decode(data))
-        return path
-
-    def console(self) -> list[str]:
-        out = []
-        for e in self.events:
-            if e.get("method") == "Runtime.consoleAPICalled":
-                out.append(" ".join(str(a.get("value", a.get("description", ""))) for a in e["params"]["args"]))
-            elif e.get("method") == "Runtime.exceptionThrown":
-                out.append("EXCEPTION " + e["params"]["exceptionDetails"].get("exception", {}).get("description", ""))
-        return out
-
-    def problems(self) -> list[str]:
-        """Uncaught exceptions, console errors and browser errors (a refused CSP load, say) seen so far. Failed
-        HTTP answers are left out: the dashboard shows those on purpose."""
-        self.eval("0")  # drain events that arrived since the last command
-        out = []
-        for e in self.events:
-            method, params = e.get("method"), e.get("params", {})
-            if method == "Runtime.exceptionThrown":
-                out.append(params["exceptionDetails"].get("exception", {}).get("description", "exception"))
-            elif method == "Runtime.consoleAPICalled" and params["type"] in ("error", "assert"):
-                out.append(" ".join(str(a.get("value", a.get("description", ""))) for a in params["args"]))
-            elif method == "Log.entryAdded" and params["entry"]["level"] == "error" and params["entry"]["source"] != "network":
-                out.append(params["entry"]["text"])
-        return out
-
-    def unlabelled_controls(self) -> list[str]:
-        """Form controls on the page without an accessible name (label, aria-label or aria-labelledby)."""
-        return self.eval("""[...document.querySelectorAll('input, select, textarea, button')]
-            .filter(e => !(e.labels && e.labels.length) && !e.getAttribute('aria-label')
-                         && !e.getAttribute('aria-labelledby') && !(e.tagName === 'BUTTON' && e.innerText.trim()))
-            .map(e => e.outerHTML.slice(0, 120))""")
-
-    def close(self) -> None:
-        self._stack.close()
-
-
-def find_chromium() -> str | None:
-    """EGOSIM_CHROMIUM (a name or path) when set, else Debian's `chromium` or another Chrome on PATH."""
-    wanted = os.environ.get("EGOSIM_CHROMIUM")
-    for name in [wanted] if wanted else ["chromium", "chromium-browser", "google-chrome"]:
-        if path := shutil.which(name):
-            return path
-    return None
-
-
 @pytest.fixture(scope="session")
 def browser(tmp_path_factory) -> Iterator[str]:
     """A headless Chromium; yields the HTTP address of its DevTools endpoint."""
-    binary = find_chromium()
-    if binary is None:
-        unavailable(f"Chromium ({os.environ.get('EGOSIM_CHROMIUM') or 'chromium'}) is not installed: "
-                    "apt-get install chromium chromium-driver, or set EGOSIM_CHROMIUM to a Chrome binary")
     profile = tmp_path_factory.mktemp("chromium-profile")
-    proc = subprocess.Popen([binary, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "about:blank"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        port_file = profile / "DevToolsActivePort"  # Chromium writes the port it picked here
-        deadline = time.monotonic() + 30
-        while not (port_file.exists() and port_file.read_text().strip()):
-            if proc.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"Chromium ({binary}) did not start its DevTools endpoint")
-            time.sleep(0.1)
-        yield f"http://127.0.0.1:{port_file.read_text().split()[0]}"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        with chromium(profile) as devtools:
+            yield devtools
+    except BrowserUnavailable as exc:
+        unavailable(str(exc))
 
 
 @pytest.fixture
 def page(browser) -> Iterator[Page]:
-    """A fresh tab (its own sessionStorage), closed after the test."""
-    target = httpx.put(f"{browser}/json/new?about:blank", timeout=10).json()
-    tab = Page(target["webSocketDebuggerUrl"])
-    try:
-        yield tab
-    finally:
-        tab.close()
-        httpx.get(f"{browser}/json/close/{target['id']}", timeout=10)
+    """A fresh tab (its own sessionStorage) at 1280×800, closed after the test."""
+    with tab(browser) as fresh:
+        yield fresh
 
 
 # -- a real job to view ------------------------------------------------------------------------------------
-def wait_for(client: httpx.Client, job_id: str, timeout: float = 180.0) -> dict:
-    deadline = time.monotonic() + timeout
-    while (job := client.get(f"/api/v1/jobs/{job_id}").json())["status"] in ("queued", "running"):
-        if time.monotonic() > deadline:
-            pytest.fail(f"job {job_id} did not finish in {timeout} s: {job}")
-        time.sleep(0.2)
-    return job
-
-
 @pytest.fixture(scope="session")
 def mimo_job(served, tmp_path_factory) -> tuple[str, Path]:
     """A MIMo job (every modality) on the first 150 frames of the bundled sample, through the API; yields its id
@@ -277,7 +71,7 @@ def mimo_job(served, tmp_path_factory) -> tuple[str, Path]:
                            data={"name": "sample 0:150", "age_months": "4"}).json()
         job = api.post("/api/v1/jobs", json={"session_id": session["id"], "embodiment": "mimo",
                                              "frames": {"start": 0, "stop": 150}}).json()
-        done = wait_for(api, job["id"])
+        done = wait_for_job(api, job["id"], timeout=300)
         assert done["status"] == "succeeded", done
         for name in ("streams.mcap", "report.json"):
             (folder / name).write_bytes(api.get(f"/api/v1/jobs/{job['id']}/artifacts/{name}").content)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import httpx
 import pytest
+from egosim.testing.browser import enter_key
 
 SCREENSHOT_DIR = Path("/tmp")
 
@@ -71,13 +72,6 @@ def assert_shows(text: str, value: float, decimals: int) -> None:
         assert 0 < value < float(text[2:]), (text, value)
     else:
         assert float(text.replace(",", "")) == pytest.approx(value, rel=0, abs=abs_tol), (text, value)
-
-
-def enter_key(page, key: str) -> None:
-    page.wait_for("!!document.querySelector('#api-key')")
-    page.type_into("#api-key", key)
-    page.click("#key-form button[type=submit]")
-    page.wait_for(f"document.querySelector('#key-status').innerText.includes({json.dumps(key[:12])})")
 
 
 def test_upload_run_a_job_and_read_its_report(served, page, session_file, stick_plugin, tmp_path):
@@ -210,10 +204,22 @@ def test_wrong_key_shows_the_api_error(served, page):
     assert "invalid or revoked API key" in text and "401" in text
     page.screenshot(SCREENSHOT_DIR / "egosim-dashboard-wrong-key.png")
 
+    # without a key the page says how to get one, and asks the API nothing
     page.click("#key-forget")
-    text = page.wait_for("(e => !e.hidden && e.innerText.includes('missing') ? e.innerText : '')"
-                         "(document.querySelector('#error'))")
-    assert "missing X-API-Key header" in text
+    help_text = page.wait_for("document.querySelector('#no-key')?.innerText")
+    assert "egosim keys create --lab" in help_text and "API key" in help_text
+    assert page.eval("document.querySelector('#error').hidden")
+    assert page.problems() == []
+
+
+def test_a_page_without_a_key_explains_how_to_get_one(served, page):
+    for route in ("#/jobs", "#/sessions", "#/jobs/0123456789abcdef0123456789abcdef"):
+        page.goto(f"{served.url}/dashboard/{route}")
+        text = page.wait_for("document.querySelector('#no-key')?.innerText")
+        assert "egosim keys create --lab YOUR-LAB" in text and "egk_" in text
+        assert page.eval("document.querySelector('#error').hidden"), page.text("#error")
+        assert page.eval("document.activeElement.id") == "api-key"  # the field to paste it in has the focus
+    assert page.problems() == []
 
 
 def test_a_bad_upload_shows_the_api_detail(served, page, tmp_path):

@@ -93,3 +93,10 @@ export async function health() {
   const response = await fetch("/healthz");
   return response.ok ? response.json() : null;
 }
+
+// Binary answers (eye images): the blob, and the response headers.
+export async function apiBlob(path) {
+  const response = await send(path, { headers: headers() });
+  if (!response.ok) throw await failure(response);
+  return { blob: await response.blob(), headers: response.headers };
+}

@@ -2,6 +2,7 @@
 // #/plugins) that renders one view at a time into <main>.
 
 import { ApiError, forgetKey, getKey, health, setKey } from "./api.js";
+import { h } from "./dom.js";
 import { renderJob } from "./job.js";
 import { renderJobs } from "./jobs.js";
 import { renderPlugins } from "./plugins.js";
@@ -57,7 +58,8 @@ async function route(moved = false) {
   const ctx = { main: view, params, showError: (err) => { if (current()) showError(err); }, clearError, refreshLater, isCurrent: current };
   main.setAttribute("aria-busy", "true");
   try {
-    if (name === "plugins") await renderPlugins(ctx);
+    if (!getKey()) renderNoKey(ctx); // nothing to ask the API without a key: say how to get one
+    else if (name === "plugins") await renderPlugins(ctx);
     else if (name === "sessions") await renderSessions(ctx);
     else if (name === "jobs" && parts[1]) await renderJob(ctx, decodeURIComponent(parts[1]));
     else await renderJobs(ctx);
@@ -67,8 +69,32 @@ async function route(moved = false) {
     if (current()) main.removeAttribute("aria-busy");
   }
   if (!current()) return;
+  if (!getKey()) {
+    document.getElementById("api-key").focus({ preventScroll: true }); // where the key goes
+    return;
+  }
   const heading = main.querySelector("h1");
   if (heading && (moved || document.activeElement === document.body)) heading.focus({ preventScroll: true });
+}
+
+function renderNoKey(ctx) {
+  const code = (text) => h("code", {}, text);
+  ctx.main.append(h("h1", { tabindex: "-1" }, "This dashboard needs your lab's API key"),
+    h("section", { class: "card keyhelp", id: "no-key", "aria-labelledby": "no-key-heading" },
+      h("h2", { id: "no-key-heading" }, "How to get one"),
+      h("p", {}, "Everything here — sessions, jobs, their plots and files — belongs to a lab, and the key says " +
+        "which lab you are. Without one the server shows nothing."),
+      h("ol", {},
+        h("li", {}, "Ask whoever runs this egosim server for a key for your lab. They make one on the server with ",
+          code("egosim keys create --lab YOUR-LAB"), "; it prints the key once, on its last line (it starts with ",
+          code("egk_"), ")."),
+        h("li", {}, "Paste it into the ", h("strong", {}, "API key"), " field at the top of this page and press ",
+          h("strong", {}, "Use key"), "."),
+        h("li", {}, "The key stays in this browser tab only (it is forgotten when the tab closes, or with ",
+          h("strong", {}, "Forget"), ") and is sent to this server alone.")),
+      h("p", { class: "hint" }, "A key that was shared by mistake can be revoked with ", code("egosim keys revoke"),
+        " and replaced. Programs use the same key in the ", code("X-API-Key"), " header: see the ",
+        h("a", { href: "/docs" }, "API documentation"), ".")));
 }
 
 function showKeyStatus() {

@@ -2,6 +2,7 @@
 
 import { API_PREFIX, api, download } from "./api.js";
 import { bytes, h, num, progressBar, shortId, statusBadge, table, when } from "./dom.js";
+import { renderJobView } from "./jobview.js";
 
 const ACTIVE = new Set(["queued", "running"]);
 const REFRESH_MS = 1000;
@@ -19,6 +20,7 @@ const METRICS = [
 ];
 
 export async function renderJob(ctx, jobId) {
+  const started = performance.now();
   const { main } = ctx;
   const body = h("div", { id: "job-detail" });
   main.append(h("p", { class: "crumbs" }, h("a", { href: "#/jobs" }, "← All jobs")),
@@ -32,8 +34,18 @@ export async function renderJob(ctx, jobId) {
     if (job.status !== lastStatus) {
       const artifacts = job.status === "succeeded" ? await api(`/jobs/${encodeURIComponent(jobId)}/artifacts`) : [];
       if (!ctx.isCurrent()) return;
-      body.replaceChildren(summary(ctx, job, refresh), ...reportSections(job.report), artifactSection(ctx, job, artifacts));
+      const [warnings, ...sections] = reportSections(job.report);
+      const viewBox = h("div", { id: "job-view-box" });
+      body.replaceChildren(summary(ctx, job, refresh), ...(warnings ? [warnings] : []),
+        ...(job.status === "succeeded" ? [viewBox] : []), ...sections, artifactSection(ctx, job, artifacts));
       lastStatus = job.status;
+      if (job.status === "succeeded" && artifacts.some((a) => a.name === "streams.mcap")) {
+        // the plots and playback; the rest of the page is already there
+        await renderJobView(ctx, job, viewBox, started).catch((err) => {
+          viewBox.replaceChildren(h("p", { class: "empty", id: "job-view-error" }, `The streams view is not available: ${err.message}`));
+          if (err.status !== 409 && err.status !== 422) ctx.showError(err);
+        });
+      }
     } else {
       updateProgress(job);
     }
@@ -81,8 +93,9 @@ function updateProgress(job) {
     h("span", { class: "hint", id: "job-message" }, job.message ? ` ${job.message}` : ""));
 }
 
+// [the warnings section or null, then the rest]
 function reportSections(report) {
-  if (!report) return [];
+  if (!report) return [null];
   const metricCards = h("section", { class: "card", "aria-labelledby": "report-heading", id: "report" },
     h("h2", { id: "report-heading" }, "Report"),
     h("dl", { class: "metrics" }, METRICS.filter(([key]) => key in report).map(([key, label, unit, digits]) =>
@@ -143,7 +156,7 @@ function reportSections(report) {
       h("ul", {}, warnings.map((w) => h("li", { "data-warning": "" }, w))))
     : null;
   return [warningSection, metricCards, h("div", { class: "two-col" }, qualitySection, streamSection), keypointSection,
-    timingSection].filter(Boolean);
+    timingSection];
 }
 
 function artifactSection(ctx, job, artifacts) {

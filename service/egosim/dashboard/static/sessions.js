@@ -85,6 +85,10 @@ export async function renderSessions(ctx) {
         { label: "Age (mo)", numeric: true, value: (s) => num(s.age_months, 1) },
         { label: "Size", numeric: true, value: (s) => bytes(s.size_bytes) },
         { label: "Uploaded", value: (s) => when(s.created_at) },
+        { label: "Import notes", value: (s) => (s.notes || []).length
+            ? h("details", { class: "notes", "data-notes": s.id }, h("summary", {}, `${s.notes.length} note${s.notes.length === 1 ? "" : "s"}`),
+              h("ul", {}, s.notes.map((n) => h("li", {}, n))))
+            : h("span", { class: "hint" }, "none") },
         { label: "Actions", value: (s) => h("span", { class: "row-actions" },
             h("a", { href: `#/jobs?session=${encodeURIComponent(s.id)}`, class: "button-link" }, "New job"),
             h("button", { type: "button", class: "danger", "aria-label": `Delete session ${s.name}`,
