@@ -73,9 +73,9 @@ class EmfantEmbodiment(Embodiment):
         skin = int(o["skin_sensors"])
         if skin < 0 or skin > 50000:
             raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
-        low = o["reference_lowpass_hz"]
+        low = o["smoothing_hz"]
         if not (low is None or low == AUTO or (isinstance(low, (int, float)) and not isinstance(low, bool) and low >= 0)):
-            raise InputError(f"option reference_lowpass_hz must be \"auto\", a cutoff in Hz (≥ 0) or null, got {low!r}")
+            raise InputError(f"option smoothing_hz must be \"auto\", a cutoff in Hz (≥ 0) or null, got {low!r}")
         if not isinstance(o["separate_body_parts"], bool):
             raise InputError(f"option separate_body_parts must be true or false, got {o['separate_body_parts']!r}")
         self.rhythms = o["rhythms"]
@@ -98,11 +98,11 @@ class EmfantEmbodiment(Embodiment):
         drop, offsets = 0.0, {}
         if o["register_landmarks"]:
             drop, offsets = self._register(pos, weights)
-        ik = KeypointIK(self.kinematic).solve(pos, weights, iterations=int(o["ik_iterations"]),
+        ik = KeypointIK(self.kinematic).solve(pos, weights, iterations=int(o["max_iterations"]),
                                               progress=lambda f, msg="": progress(0.3 * f, msg))  # fmt: skip
         ik_seconds = time.perf_counter() - t0
         engine = o["tracker"] == "engine"
-        cutoff = o["reference_lowpass_hz"]
+        cutoff = o["smoothing_hz"]
         if cutoff == AUTO:
             cutoff = noise_cutoff_hz(pos, weights > 0, float(motion.fps)).cutoff_hz
         reference = smooth_reference(ik.qpos, motion.fps, cutoff)

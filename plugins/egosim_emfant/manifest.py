@@ -41,11 +41,12 @@ MANIFEST = Manifest(
                exclusive_minimum=0.0, maximum=100.0),
         Option("pd_damping_ratio", 1.0, "damping ratio of the joint-space PD (1 = critically damped)", unit="1",
                minimum=0.0, maximum=10.0),
-        Option("reference_lowpass_hz", "auto", "zero-phase low-pass of the IK trajectory before tracking: a cutoff, "
-               'null = off, or "auto": where the session\'s motion falls to its noise (egosim.spectrum), as MIMo\'s '
-               "smoothers", type=("number", "string"), choices=("auto",), nullable=True, unit="Hz", minimum=0.0,
-               maximum=1000.0),
-        Option("ik_iterations", 12, "IK iterations per frame at most", minimum=1, maximum=1000),
+        Option("smoothing_hz", "auto", "zero-phase low-pass of the IK trajectory before tracking (as MIMo's "
+               'smoothing_hz): a cutoff, 0 or null = off, or "auto": where the session\'s motion falls to its noise '
+               "(egosim.spectrum)", type=("number", "string"), choices=("auto",), nullable=True, unit="Hz",
+               minimum=0.0, maximum=1000.0, aliases=("reference_lowpass_hz",)),
+        Option("max_iterations", 12, "IK iterations per frame at most (warm-started from the previous frame)",
+               minimum=1, maximum=1000, aliases=("ik_iterations",)),
         Option("separate_body_parts", True, "move limbs and neck so that no two body parts of the reference overlap "
                "by more than 0.5 mm (light touch); otherwise the PD pushes an arm into the head with the tracker's "
                "stiffness"),

@@ -162,7 +162,7 @@ def test_eyes_render_and_options_are_checked(demo):
         EmfantEmbodiment(BodyCalibration.for_age(6), {"root_assist": "magic"})
     with pytest.raises(InputError):
         EmfantEmbodiment(BodyCalibration.for_age(6), {"output_rate_hz": 5000})
-    for bad in ({"reference_lowpass_hz": "smooth"}, {"reference_lowpass_hz": -1}, {"rhythms": "yes"}):
+    for bad in ({"smoothing_hz": "smooth"}, {"smoothing_hz": -1}, {"reference_lowpass_hz": -1}, {"rhythms": "yes"}):
         with pytest.raises(InputError):
             EmfantEmbodiment(BodyCalibration.for_age(6), bad)
 

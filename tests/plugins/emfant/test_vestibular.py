@@ -1,6 +1,6 @@
 """The vestibular stream (#22): keypoint noise must not read as head acceleration, real acceleration must.
 
-The filter sits where the noise enters, in the IK reference (`reference_lowpass_hz: "auto"`, the session's
+The filter sits where the noise enters, in the IK reference (`smoothing_hz: "auto"`, the session's
 noise cutoff from `egosim.spectrum`): the tracked body never makes the jitter, so every stream (vestibular,
 proprioception, touch forces) is rid of it at once and nothing downstream needs its own smoother.
 """
@@ -49,7 +49,7 @@ def test_without_the_reference_lowpass_the_noise_reaches_the_vestibular_stream(t
 
     session = load_session(resources.files("egosim.samples") / "synthetic_infant.npz")
     report = run_retarget(session, "emfant", tmp_path, modalities=["vestibular"], frames=SAMPLE_FRAMES,
-                          options={"reference_lowpass_hz": 0, "skin_sensors": 0, "muscles": False,
+                          options={"smoothing_hz": 0, "skin_sensors": 0, "muscles": False,
                                    "root_assist": "contact"})  # as the bundled_sample_report fixture  # fmt: skip
     assert report["plausibility"]["rest_acceleration_error_ms2"] > 1.0  # what the filter is for
 
