@@ -23,10 +23,10 @@ def other_key(served) -> str:
 
 
 def read_streams(path, topic):
-    from mcap.reader import make_reader
+    """(log time ns, message) on `topic`, JSON or protobuf (the writer's own reader, egosim.streams)."""
+    from egosim.streams import read_messages
 
-    with open(path, "rb") as fh:
-        return [(m.log_time, json.loads(m.data)) for _s, _c, m in make_reader(fh).iter_messages(topics=[topic])]
+    return read_messages(path, topic)
 
 
 def test_overview_lists_what_the_streams_hold(served, mimo_job):
@@ -38,7 +38,7 @@ def test_overview_lists_what_the_streams_hold(served, mimo_job):
     assert view["duration_s"] == pytest.approx(149 / report["fps"], abs=1e-6)
     names = {s["name"]: s for s in view["series"]}
     assert {"position_error", "keypoint_error", "joint_angles", "joint_limits", "vestibular_acc", "vestibular_gyro",
-            "touch_locations", "touch_bodies", "hand_regard"} <= names.keys()
+            "touch_locations", "touch_all_locations", "touch_bodies", "hand_regard"} <= names.keys()
     assert names["vestibular_acc"]["unit"] == "m/s²" and names["joint_angles"]["unit"] == "deg"
     assert view["eyes"] == ["left", "right", "anaglyph"]
     assert view["topics"] == report["streams"]
@@ -109,11 +109,14 @@ def test_skeleton_pages_and_eye_images(served, mimo_job):
     assert page["input"][1][wrist] == pytest.approx(inputs[11][1]["points"][inputs[11][1]["names"].index("RWrist")], abs=1e-4)
     assert ["MidHip", "Neck"] in [[page["names"][a], page["names"][b]] for a, b in page["bones"]]
     assert page["bodies"] and len(page["body_points"][0]) == len(page["bodies"])
-    images = read_streams(files / "streams.mcap", "/vision/left")
-    import base64
+    stored = read_streams(files / "streams.mcap", "/vision/left")[75][1]
+    if stored.get("format"):  # foxglove.CompressedImage
+        expected = np.asarray(Image.open(io.BytesIO(bytes(stored["data"]))).convert("RGB"))
+    else:  # foxglove.RawImage, base64 in JSON
+        import base64
 
-    stored = images[75][1]
-    expected = np.frombuffer(base64.b64decode(stored["data"]), np.uint8).reshape(stored["height"], stored["width"], 3)
+        raw = stored["data"] if isinstance(stored["data"], bytes) else base64.b64decode(stored["data"])
+        expected = np.frombuffer(raw, np.uint8).reshape(stored["height"], stored["width"], 3)
     for answer in (left, right, anaglyph):
         assert answer.status_code == 200 and answer.headers["content-type"] == "image/png", answer.text[:200]
         assert answer.headers["x-egosim-frame"] == "75"

@@ -24,6 +24,7 @@ KEYPOINTS_IN, KEYPOINTS_OUT = "/keypoints/input", "/keypoints/retargeted"
 JOINTS, LIMITS, IMU = "/proprioception/joints", "/proprioception/limits", "/vestibular/imu"
 TOUCH_TOTALS, CONTACT_STATE, REGARD_STATE = "/touch/totals", "/annotations/contact_state", "/annotations/regard_state"
 TOUCH_EVENTS, REGARD_EVENTS, TF = "/annotations/self_touch", "/annotations/hand_regard", "/tf"
+TOUCH_LOCATIONS = "/touch/locations"  # canonical: force on every TinyTouch location, any contact (support included)
 EYES = {"left": "/vision/left", "right": "/vision/right"}
 ANAGLYPH = "/vision/anaglyph"
 HANDS = ("LH", "RH")
@@ -124,7 +125,7 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
     if KEYPOINTS_IN not in info:
         raise StreamsUnreadable(f"streams.mcap has no {KEYPOINTS_IN} topic: the job view needs the input keypoints")
     wanted = [t for t in (KEYPOINTS_IN, KEYPOINTS_OUT, JOINTS, LIMITS, IMU, TOUCH_TOTALS, CONTACT_STATE, REGARD_STATE,
-                          TOUCH_EVENTS, REGARD_EVENTS) if t in info]  # /tf: on demand (load_bodies)
+                          TOUCH_EVENTS, REGARD_EVENTS, TOUCH_LOCATIONS) if t in info]  # /tf: on demand (load_bodies)
     times: list[int] = []
     names: list[str] = []
     inputs: list[np.ndarray] = []
@@ -137,6 +138,7 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
     totals: dict[int, dict[str, float]] = {}
     contact: dict[int, dict[str, float]] = {}
     regard: dict[int, dict[str, float]] = {}
+    located: dict[int, dict[str, float]] = {}
     episodes: list[dict[str, Any]] = []
     pending: list[tuple[str, int, dict[str, Any]]] = []  # messages logged before their frame's input keypoints
 
@@ -175,6 +177,10 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
                     loc = str(cell.get("location"))
                     cells[loc] = max(cells.get(loc, 0.0), float(cell.get("force") or 0.0))
             contact[i] = cells
+        elif topic == TOUCH_LOCATIONS:
+            names_, forces = m.get("locations") or [], m.get("force") or []
+            touched = m.get("touched") or [f > 0 for f in forces]
+            located[i] = {str(loc): float(f or 0.0) for loc, f, on in zip(names_, forces, touched, strict=False) if on}
         elif topic == REGARD_STATE:
             regard[i] = {h: 1.0 if m.get(h) else 0.0 for h in HANDS}
         elif topic in (TOUCH_EVENTS, REGARD_EVENTS):
@@ -249,6 +255,10 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
         locations = sorted({loc for cells in contact.values() for loc in cells}, key=_location_key)
         series["touch_locations"] = Series("touch_locations", "Self-touch per location (largest force)", "N",
                                            locations, _table(contact, locations, n), kind="raster")
+    if located:
+        locations = sorted({loc for cells in located.values() for loc in cells}, key=_location_key)
+        series["touch_all_locations"] = Series("touch_all_locations", "Touch per location, any contact (support "
+                                               "included)", "N", locations, _table(located, locations, n), kind="raster")
     if totals:
         parts = list(next(iter(totals.values())).keys())
         for row in totals.values():

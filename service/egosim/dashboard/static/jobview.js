@@ -266,6 +266,15 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
       label: "location", width: width(), spans, onSeek });
     card.querySelector("h3").append(" ", colourBar(plots.touch_locations.scaleText));
   }));
+    if (has.touch_all_locations) {
+      const all = h("div", { class: "plot", id: "plot-touch_all_locations" });
+      card.append(h("p", { class: "hint" }, "Every contact on the skin per location (N), the mattress's support included:"), all);
+      jobs.push(fetchSeries("touch_all_locations").then((s) => {
+        plots.touch_all_locations = rasterPlot(all, { t: s.t, rows: s.columns, values: s.values, unit: s.unit,
+          label: "location", width: width(), onSeek, rowHeight: 10 });
+        all.previousSibling.append(" ", colourBar(plots.touch_all_locations.scaleText));
+      }));
+    }
   }
 
   if (has.hand_regard) {
