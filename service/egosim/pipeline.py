@@ -126,9 +126,9 @@ def top_level(report: Mapping[str, Any]) -> dict[str, Any]:
     return {k: report[k] for k in keys if k in report}
 
 
-def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted) -> None:
-    """The keypoint tables and, for Foxglove's 3D panel, the same points as two skeletons (input orange,
-    embodiment blue)."""
+def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted, per_frame_mm: np.ndarray) -> None:
+    """The keypoint tables, the per-frame error (`/keypoints/error`, for a plot) and, for Foxglove's 3D panel,
+    the same points as two skeletons (input orange, embodiment blue)."""
     for t, ts in enumerate(session.timestamps):
         t_ns = int(round(float(ts - session.timestamps[0]) * 1e9))
         sink.write_points("/keypoints/input", t_ns, session.names, session.positions[t])
@@ -137,6 +137,9 @@ def _write_keypoints(sink: McapSink, session: Session, retargeted: Retargeted) -
                             entity_id="input")  # fmt: skip
         sink.write_skeleton("/keypoints/retargeted/skeleton", t_ns, session.names, retargeted.keypoints[t], BONES,
                             RETARGETED_COLOR, entity_id="retargeted")  # fmt: skip
+        error = float(per_frame_mm[t]) if t < len(per_frame_mm) and math.isfinite(per_frame_mm[t]) else None
+        sink.write_json("/keypoints/error", t_ns, {"mean_mm": None if error is None else round(error, 4)},
+                        "egosim.KeypointError")  # fmt: skip
 
 
 #: The detected touches as TinyTouch opens them (`<video>_export.csv` + `<video>_metadata.json`), so an expert
@@ -272,7 +275,7 @@ def run_retarget(
         keep = (VESTIBULAR_TOPIC, CONTACTS_TOPIC, HAND_VIEW_TOPIC, *(("/proprioception/",) if "npz" in export_kinds else ()))
         with McapSink(tmp_mcap, metadata, keep=keep, image_format=image_format) as sink:
             with watch.step("keypoint_streams"):
-                _write_keypoints(sink, session, retargeted)
+                _write_keypoints(sink, session, retargeted, accuracy.per_frame_mm)
             with watch.step("replay"):
                 replay_details = body.replay(
                     retargeted, chosen, sink, lambda f, m="": progress(0.5 + 0.45 * f, m or "replaying")

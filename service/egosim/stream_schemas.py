@@ -61,6 +61,13 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         },
         ["names", "points"],
     ),
+    "egosim.KeypointError": _schema(
+        "egosim.KeypointError",
+        "Mean distance (mm) between the input keypoints and the embodiment's in this frame, over the keypoints "
+        "the metrics compare (report.json's mae_position_mm is its mean); null where none is compared.",
+        {"mean_mm": {"type": ["number", "null"], "minimum": 0}},
+        ["mean_mm"],
+    ),
     "egosim.Imu": _schema(
         "egosim.Imu",
         "The head's vestibular signal: specific force (linear acceleration minus gravity, m/s², so a still head "

@@ -66,7 +66,7 @@ def test_report_and_streams(shrunk, tmp_path):
     assert any(k.startswith("retarget") for k in timings) and any(k.startswith("replay") for k in timings)
     assert sum(v for k, v in timings.items() if k != "total") == pytest.approx(timings["total"], rel=0.05)
     assert report["streams"] == {"/keypoints/input": 30, "/keypoints/retargeted": 30, "/proprioception/joints": 30, "/tf": 30,
-                                 "/keypoints/input/skeleton": 30, "/keypoints/retargeted/skeleton": 30}
+                                 "/keypoints/input/skeleton": 30, "/keypoints/retargeted/skeleton": 30, "/keypoints/error": 30}
     assert read_topics(tmp_path / "streams.mcap") == report["streams"]
     assert json.loads((tmp_path / "report.json").read_text())["embodiment_details"] == {"iterations": 1, "replayed": True}
     assert not list(tmp_path.glob(".*.tmp")), "temporary files must be renamed away"

@@ -1,0 +1,1 @@
+"""Foxglove layouts shipped with egosim (`egosim.foxglove_layout`)."""
