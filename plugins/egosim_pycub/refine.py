@@ -23,8 +23,9 @@ those proportions: the iCub's face keypoints sit on its head as a child's do (ea
 the iCub, 8° for the MIMo-like infant; ears → nose 13° and 12° below it), so matching them turns the head as the
 infant's is turned (see `head.py` for how this is checked).
 
-Bounds are the URDF joint limits shrunk by a safety margin; `scipy.optimize.least_squares` (trust-region
-reflective) keeps every iterate inside them, with analytic Jacobians from Pinocchio.
+Bounds are the URDF joint limits shrunk by a safety margin; a bounded Levenberg-Marquardt (`bounded_lm`; the
+clearance stage: `scipy.optimize.least_squares`, trust-region reflective) keeps every iterate inside them, with
+analytic Jacobians from Pinocchio.
 """
 
 from __future__ import annotations
@@ -99,6 +100,46 @@ def _skew(v: np.ndarray) -> np.ndarray:
     out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
     out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
     return out
+
+
+def bounded_lm(evaluate, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_nfev: int, xtol: float = 1e-6,
+               ftol: float = 1e-8, damping: float = 0.03) -> tuple[np.ndarray, float]:  # fmt: skip
+    """Bounded Levenberg-Marquardt on `evaluate(x)` = (residuals, Jacobian); returns (x, ½‖r‖²).
+
+    Each step solves (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr for the variables not held by a bound (a variable on a bound
+    whose gradient points outwards stays there), clips x + δ into [lo, hi] and is kept only if the cost falls
+    (then λ / 3, else λ · 4). Stops after `max_nfev` evaluations, or when a kept step moves x by less than `xtol`
+    relative or lowers the cost by less than `ftol` relative. Per frame it reaches the cost scipy's TRF reaches
+    in the same evaluations (on the sample's first 400 frames: 0.4911 vs 0.4916), at ~half the overhead: no SVD
+    and no reflective scaling per step.
+    """
+    x = x0.copy()
+    r, jac = evaluate(x)
+    cost = 0.5 * float(r @ r)
+    lam = damping
+    nfev = 1
+    while nfev < max_nfev:
+        a = jac.T @ jac
+        g = jac.T @ r
+        # variables on a bound that the gradient pushes outwards stay there (the rest take the LM step)
+        free = ~(((x <= lo + 1e-12) & (g > 0)) | ((x >= hi - 1e-12) & (g < 0)))
+        af = a[np.ix_(free, free)]
+        step = np.zeros_like(x)
+        step[free] = np.linalg.solve(af + lam * np.diag(np.maximum(np.diag(af), 1e-9)), -g[free])
+        x_new = np.clip(x + step, lo, hi)
+        r_new, jac_new = evaluate(x_new)
+        nfev += 1
+        cost_new = 0.5 * float(r_new @ r_new)
+        if cost_new < cost:
+            moved = float(np.linalg.norm(x_new - x))
+            done = moved < xtol * (xtol + float(np.linalg.norm(x))) or cost - cost_new < ftol * cost
+            x, r, jac, cost = x_new, r_new, jac_new, cost_new
+            lam = max(lam / 3.0, 1e-12)
+            if done:
+                break
+        else:
+            lam *= 4.0
+    return x, cost
 
 
 class Refiner:
@@ -190,47 +231,50 @@ class Refiner:
             q[fi] = x[3:]
             return rot0 @ pin.exp3(x[:3]), q
 
+        n = 3 + len(fi)
+        # the rows that do not depend on x: smoothness and posture Jacobians
+        static_jac = [ws * np.eye(n)] if qp is not None else []
+        static_jac.append(np.hstack([np.zeros((len(fi), 3)), wp * np.eye(len(fi))]))
+        w_col = w_pair[:, None, None]
+
         def fun_jac(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             rot, q = unpack(x)
             pos, jac = self.kin.keypoints_and_jacobians(q)
+            jac = jac[:, :, fi]  # (25, 3, F)
             vec = coef @ pos
-            length = np.maximum(np.linalg.norm(vec, axis=1), 1e-9)
+            length = np.maximum(np.sqrt(np.einsum("ni,ni->n", vec, vec)), 1e-9)
             u = vec / length[:, None]
-            res_dir = (u @ rot.T - targets) * w_pair[:, None]
-            # d(R u)/dq = R (I - u u^T)/L (coef J);  d(R0 Exp(ω) u)/dω = -R [u]x Jr(ω)
-            proj = (np.eye(3)[None] - u[:, :, None] * u[:, None, :]) / length[:, None, None]
-            dj = np.tensordot(coef, jac[:, :, fi], axes=1)
-            jq = np.einsum("ij,njk,nkl->nil", rot, proj, dj) * w_pair[:, None, None]
-            jr = -np.einsum("ij,njk->nik", rot, _skew(u)) @ pin.Jexp3(x[:3])
-            jr = jr * w_pair[:, None, None]
+            ur = u @ rot.T
+            res_dir = (ur - targets) * w_pair[:, None]
+            # d(R u)/dq = R (I - u u^T)/L (coef J);  d(R0 Exp(ω) u)/dω = -R [u]x Jr(ω) = -[R u]x R Jr(ω)
+            dj = (coef @ jac.reshape(len(pos), -1)).reshape(len(coef), 3, -1)
+            udj = np.einsum("ni,nik->nk", u, dj)
+            jq = np.matmul(rot, (dj - u[:, :, None] * udj[:, None, :]) / length[:, None, None]) * w_col
+            rj = rot @ pin.Jexp3(x[:3])
+            jr = -np.matmul(_skew(ur), rj) * w_col
             rows = [res_dir.reshape(-1)]
-            jac_rows = [np.concatenate([jr, jq], axis=2).reshape(-1, 3 + len(fi))]
+            jac_rows = [np.concatenate([jr, jq], axis=2).reshape(-1, n)]
             if len(pos_idx):
                 # positions in trunk units on both sides: scale-free, and the hip-to-neck scaling of the metric
-                mh, nk = INDEX["MidHip"], INDEX["Neck"]
                 local = pos[pos_idx] - pos[mh]
                 trunk_vec = pos[nk] - pos[mh]
-                length_r = max(float(np.linalg.norm(trunk_vec)), 1e-9)
-                rows.append((w_pos * (local @ rot.T / length_r - rel_n[pos_idx])).reshape(-1))
-                d_len = trunk_vec @ (jac[nk][:, fi] - jac[mh][:, fi]) / length_r  # (F,)
-                d_local = (jac[pos_idx][:, :, fi] - jac[mh][None, :, fi]) / length_r - local[
-                    :, :, None
-                ] * d_len / length_r**2
-                jpq = w_pos * np.einsum("ij,njk->nik", rot, d_local)
-                jpr = -(w_pos / length_r) * np.einsum("ij,njk->nik", rot, _skew(local)) @ pin.Jexp3(x[:3])
-                jac_rows.append(np.concatenate([jpr, jpq], axis=2).reshape(-1, 3 + len(fi)))
-            n = 3 + len(fi)
+                length_r = max(float(np.sqrt(trunk_vec @ trunk_vec)), 1e-9)
+                local_r = local @ rot.T
+                rows.append((w_pos * (local_r / length_r - rel_n[pos_idx])).reshape(-1))
+                d_len = trunk_vec @ (jac[nk] - jac[mh]) / length_r  # (F,)
+                d_local = (jac[pos_idx] - jac[mh][None]) / length_r - local[:, :, None] * d_len / length_r**2
+                jpq = w_pos * np.matmul(rot, d_local)
+                jpr = -(w_pos / length_r) * np.matmul(_skew(local_r), rj)
+                jac_rows.append(np.concatenate([jpr, jpq], axis=2).reshape(-1, n))
             if stage["clear"]:
-                gap, d_gap = clearance.gaps_and_jacobian(pos, jac, fi)
+                gap, d_gap = clearance.gaps_and_jacobian(pos, jac, np.arange(len(fi)))
                 short = np.isfinite(g_min) & (gap < g_min)
                 rows.append(wc * np.where(short, g_min - gap, 0.0))
                 jac_rows.append(np.hstack([np.zeros((len(gap), 3)), -wc * np.where(short[:, None], d_gap, 0.0)]))
             if qp is not None:
                 rows.append(ws * np.concatenate([x[:3] - w_prev, x[3:] - qp]))
-                jac_rows.append(ws * np.eye(n))
             rows.append(wp * (x[3:] - rest[fi]))
-            jac_rows.append(np.hstack([np.zeros((len(fi), 3)), wp * np.eye(len(fi))]))
-            return np.concatenate(rows), np.vstack(jac_rows)
+            return np.concatenate(rows), np.vstack(jac_rows + static_jac)
 
         cache: dict[str, tuple[bytes, tuple[np.ndarray, np.ndarray]]] = {}
         stage = {"clear": False}  # the clearance rows join in the second stage only
@@ -244,18 +288,7 @@ class Refiner:
         lo = np.concatenate([np.full(3, -np.pi), self.lower[fi]])
         hi = np.concatenate([np.full(3, np.pi), self.upper[fi]])
         x0 = np.concatenate([np.zeros(3), np.clip(q_fixed[fi], lo[3:] + 1e-9, hi[3:] - 1e-9)])
-        result = least_squares(
-            lambda x: evaluate(x)[0],
-            x0,
-            jac=lambda x: evaluate(x)[1],
-            bounds=(lo, hi),
-            method="trf",
-            x_scale=1.0,
-            max_nfev=max_nfev,
-            xtol=1e-6,
-            ftol=1e-8,
-        )
-        x, cost = result.x, float(result.cost)
+        x, cost = bounded_lm(evaluate, x0, lo, hi, max_nfev)
         if g_min is not None:
             # Second stage, only where a forearm came closer to a thigh than the input's: the arm joints alone
             # move, from the first stage's solution, with the clearance rows added (the trunk, legs and head keep
