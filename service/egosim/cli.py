@@ -168,6 +168,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         coding=_read_coding(args.coding, args.coding_fps, session.timestamps) if args.coding else None,
         exports=exports,
         allow_partial=args.allow_partial,
+        image_format=args.image_format,
     )
     if not args.json:  # after the work: a failure stays one line on stderr
         print_notes(session)
@@ -321,6 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--export", help="comma list of mot,csv,trc,npz written beside the report (default: all; none "
                                     "for none): joint angles for OpenSim and spreadsheets, retargeted keypoints, "
                                     "proprioception arrays (docs/formats.md)")
+    p.add_argument("--image-format", dest="image_format", choices=("png", "jpeg"), default="png",
+                   help="the eyes' CompressedImage format in streams.mcap: png (lossless, default) or jpeg (smaller)")
     p.set_defaults(func=cmd_retarget)
 
     p = sub.add_parser("annotate", help="self-touch and hand regard of a retarget output, compared with codings")

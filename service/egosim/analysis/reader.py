@@ -9,9 +9,9 @@ knows an embodiment by name, so a third-party plugin's streams work the same way
 - **proprioception** — every ``/proprioception/…`` message with ``position`` (joint angles, the
   ``egosim.JointStates`` schema) and every one with ``length_m`` (muscle–tendon lengths, EMFANT's
   ``/proprioception/muscles``). Torques, actuation and limit margins are derived quantities and are left out.
-- **vision** — ``/vision/left`` and ``/vision/right`` (``foxglove.RawImage``: base64 pixels in JSON, rgb8 from the
-  built-ins; other raw encodings and ``foxglove.CompressedImage`` too) → grey (Rec. 601 luma, 0…1) averaged
-  into a `vision_grid` × `vision_grid` grid per eye.
+- **vision** — ``/vision/left`` and ``/vision/right`` (``foxglove.CompressedImage``, PNG or JPEG, as the built-ins
+  write them; ``foxglove.RawImage`` rgb8, bgr8, rgba8, bgra8, mono8, mono16 from older files; protobuf or JSON) →
+  grey (Rec. 601 luma, 0…1) averaged into a `vision_grid` × `vision_grid` grid per eye.
 - **vestibular** — every numeric field of ``/vestibular/…`` messages (the head IMU's acceleration and gyro).
 """
 
