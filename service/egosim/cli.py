@@ -104,6 +104,11 @@ def cmd_import(args: argparse.Namespace) -> int:
 def cmd_triangulate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from egosim.video.cli import cmd_triangulate_videos, is_video_views
+
+    if is_video_views(args.views):  # CONTRACT §11: videos are pose-estimated first (docs/video.md)
+        return cmd_triangulate_videos(args)
+
     from egosim.io import write_output
     from egosim.triangulation import triangulate_people
     from egosim.triangulation.people import combined_summary
@@ -286,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("triangulate", help="2D keypoints per camera + calibration → 3D session")
     p.add_argument("--calibration", required=True, help="Pose2Sim/Anipose TOML or egosim JSON calibration")
-    p.add_argument("views", nargs="+", help="one 2D keypoint input per camera (e.g. OpenPose JSON folders), or one folder of per-camera folders")
+    p.add_argument("views", nargs="+", help="one 2D keypoint input per camera (e.g. OpenPose JSON folders), one folder of per-camera folders, or one video per camera")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--fps", type=float)
     p.add_argument("--min-confidence", type=float, default=0.3, dest="min_confidence")
@@ -299,7 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--association-px", type=float, default=20.0, dest="association_px",
                    help="median reprojection error (px) under which a view belongs to a person (default 20; "
                    "5%% of the person's size in the image when larger)")  # fmt: skip
+    from egosim.video.cli import add_pose_command, add_video_arguments  # CONTRACT §11
+
+    add_video_arguments(p)
     p.set_defaults(func=cmd_triangulate)
+    add_pose_command(sub)
 
     from egosim.lifting.cli import add_lift_command  # CONTRACT §11
 

@@ -134,10 +134,17 @@ class Session2D:
     subject: Subject = field(default_factory=Subject)
     provenance: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: (C, T) seconds per camera, e.g. a video's presentation times (egosim.video); None: frame i at i / fps
+    timestamps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.pixels = np.asarray(self.pixels, dtype=np.float64)
         self.confidence = np.asarray(self.confidence, dtype=np.float32)
+        if self.timestamps is not None:
+            self.timestamps = np.asarray(self.timestamps, dtype=np.float64)
+            if self.timestamps.shape != self.pixels.shape[:2]:
+                raise InputError(f"timestamps have shape {self.timestamps.shape}, expected (cameras, frames) "
+                                 f"{self.pixels.shape[:2]}")  # fmt: skip
         if self.pixels.ndim != 4 or self.pixels.shape[-1] != 2:
             raise InputError(f"2D keypoints must have shape (cameras, frames, keypoints, 2), got {self.pixels.shape}")
         if self.confidence.shape != self.pixels.shape[:3]:

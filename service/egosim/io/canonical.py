@@ -1,7 +1,8 @@
 """The canonical files: 3D sessions via `egosim.session` (save_session / load_session), and the 2D form.
 
 2D canonical `.npz` ("egosim session2d v1"): `pixels` (C, T, K, 2) float64, `confidence` (C, T, K) float32,
-`names` (K,), `camera_names` (C,), `meta` (JSON: format tag, fps, source_format, subject, provenance, notes).
+`names` (K,), `camera_names` (C,), `meta` (JSON: format tag, fps, source_format, subject, provenance, notes), and
+`timestamps` (C, T) float64 seconds when the session has its own (a video's presentation times).
 A calibration attached to a 2D session is not stored (triangulation takes it from --calibration).
 """
 
@@ -27,6 +28,7 @@ def is_canonical_2d(path: str | os.PathLike[str]) -> bool:
 
 
 def save_session2d(session: Session2D, path: str | os.PathLike[str]) -> None:
+    extra = {} if session.timestamps is None else {"timestamps": session.timestamps}
     write_npz(
         path,
         session_meta(session, FORMAT_TAG_2D),
@@ -34,6 +36,7 @@ def save_session2d(session: Session2D, path: str | os.PathLike[str]) -> None:
         confidence=session.confidence,
         names=np.array(session.names),
         camera_names=np.array(session.camera_names),
+        **extra,
     )
 
 
@@ -51,6 +54,7 @@ def load_session2d(path: str | os.PathLike[str]) -> Session2D:
             subject=Subject(**meta.get("subject", {})),
             provenance=meta.get("provenance", {}),
             notes=meta.get("notes", []),
+            timestamps=data["timestamps"] if "timestamps" in data.files else None,
         )
 
     return read_npz(path, FORMAT_TAG_2D, build)
