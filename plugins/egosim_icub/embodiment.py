@@ -134,7 +134,8 @@ class IcubEmbodiment(Embodiment):
         if any(broken.values()):  # the planner's guarantee failed: never hand such a stream to anyone
             raise RuntimeError(f"icub safety layer produced an unsafe stream: {broken}")
         t1 = time.perf_counter()
-        if "proprioception" in modalities:
+        self._recorded = "proprioception" in modalities  # /tf too, so the body's geometry has frames
+        if self._recorded:
             self._record(stream, sink, progress)
         t_record = time.perf_counter() - t1
         safety = {
@@ -155,6 +156,22 @@ class IcubEmbodiment(Embodiment):
             "artifacts": {COMMANDS_FILE: to_jsonl(stream)},
             "timings": {"safety": t_plan, "record": t_record},
         }
+
+    def scene(self, retargeted: Retargeted) -> list[dict[str, Any]] | None:
+        """pyCub's visual meshes of the /tf links (``/scene/body``), vertex-clustered (`egosim_pycub.scene`)."""
+        if not getattr(self, "_recorded", False):
+            return None
+        import shutil
+        import tempfile
+        from pathlib import Path
+
+        from egosim_pycub.scene import urdf_entities
+
+        folder = Path(tempfile.mkdtemp(prefix="egosim_icub_scene_"))
+        try:
+            return urdf_entities(data.write_pybullet_urdf(self.files, folder, visual_cell=0.005), set(TF_LINKS))
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
 
     def _record(self, stream, sink: StreamSink, progress: Progress) -> None:
         m = self.kin.model

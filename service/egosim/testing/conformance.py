@@ -326,8 +326,8 @@ class EmbodimentConformance:
             assert schemas.get(topic) == "foxglove.SceneUpdate", topic
         for topic in ("/vision/left", "/vision/right"):
             assert topic not in schemas or schemas[topic] == "foxglove.CompressedImage", topic
-        frames = {t["child_frame_id"] for m in messages["/tf"] for t in m["transforms"]} | {"world"}
-        if info.manifest.load().scene is not Embodiment.scene:  # the plugin draws its body
+        frames = {t["child_frame_id"] for m in messages.get("/tf", ()) for t in m["transforms"]} | {"world"}
+        if info.manifest.load().scene is not Embodiment.scene and "/tf" in schemas:  # the plugin draws its body
             [scene] = messages.get(BODY_SCENE_TOPIC, [None])
             assert scene is not None and scene["entities"], "the plugin's scene() gave no /scene/body entities"
             unknown = {e["frame_id"] for e in scene["entities"]} - frames
