@@ -89,3 +89,32 @@ def test_the_bundled_sample_touches_lightly(bundled_sample_report):
     assert bundled_sample_report["plausibility"]["max_self_touch_force_bw"] <= 0.3
     separation = bundled_sample_report["embodiment_details"]["body_part_separation"]
     assert separation["deepest_overlap_mm"]["after"] <= 1000 * ALLOWED_OVERLAP_M + 0.01
+
+
+#: Both arms reaching forward and in, the forearms crossing 31 mm into each other and into the other hand (a real
+#: capture's arms do that where its forearms are slimmer than the model's).
+CROSSED = {"r_shoulder_flexion": 90, "l_shoulder_flexion": 90, "r_shoulder_abduction": -20, "l_shoulder_abduction": -20}
+
+
+def _keypoints(im, q):
+    import mujoco
+
+    d = mujoco.MjData(im.model)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(im.model, d)
+    return d.site_xpos[im.keypoint_site].copy()
+
+
+def test_separation_parts_the_body_by_the_joints_no_keypoint_sees():
+    """With the session's keypoints known, the least step is the one that moves them least (turning forearms and
+    hands, which no keypoint sees, before moving elbows and wrists): 277 mm of keypoint motion with the joint costs
+    alone, 26 mm with the keypoints (#11: on bvh-mocapbank the joint-only metric cost 2.5 mm of position MAE)."""
+    im = build_model(BodyCalibration.for_age(AGE), muscles=False)
+    q = _pose(im, CROSSED)
+    assert BodySeparator(im).deepest(q) > 0.02
+    moved = {}
+    for name, keypoints in (("joint costs", None), ("keypoints", np.ones(len(im.keypoint_site), bool))):
+        out = BodySeparator(im, keypoints=keypoints).project(q)
+        moved[name] = np.linalg.norm(_keypoints(im, out) - _keypoints(im, q), axis=1).max()
+    assert BodySeparator(im).deepest(out) <= ALLOWED_OVERLAP_M  # the keypoint-aware step reaches light touch
+    assert moved["keypoints"] < 0.25 * moved["joint costs"], moved
