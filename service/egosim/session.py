@@ -198,9 +198,18 @@ def max_array_bytes() -> int:
         return MAX_ARRAY_BYTES
 
 
-def check_npy_header(fh: Any, available: int, what: str) -> tuple[tuple[int, ...], np.dtype]:
+def _widened(shape: tuple[int, ...], dtype: np.dtype) -> float:
+    """Bytes of an array once an importer has made float64 of it (numbers narrower than 8 bytes are widened)."""
+    per = max(dtype.itemsize, 8) if dtype.kind in "biuf" else dtype.itemsize
+    return float(np.prod(shape, dtype=np.float64)) * per
+
+
+def check_npy_header(
+    fh: Any, available: int, what: str, *, widen: bool = False
+) -> tuple[tuple[int, ...], np.dtype]:
     """Read an `.npy` header without reading the data: refuse arrays that promise more frames than egosim accepts,
-    more bytes than the file (or zip member) holds, or more than `max_array_bytes()`."""
+    more bytes than the file (or zip member) holds, or more than `max_array_bytes()` — with `widen`, counted as
+    the float64 arrays the generic importers make of them (a small uint8 array is 8 × larger in memory)."""
     try:
         version = np.lib.format.read_magic(fh)
         reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
@@ -212,17 +221,19 @@ def check_npy_header(fh: Any, available: int, what: str) -> tuple[tuple[int, ...
     size = float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
     if size > available:
         raise InputError(f"{what}: the array header promises {tuple(shape)} but the file is shorter; it is truncated")
-    if size > max_array_bytes():
+    held = _widened(shape, dtype) if widen else size
+    if held > max_array_bytes():
         raise InputError(
-            f"{what}: the array {tuple(shape)} would take {size / 2**20:.0f} MiB, more than the "
-            f"{max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
+            f"{what}: the array {tuple(shape)} would take {held / 2**20:.0f} MiB{' as float64' if widen else ''}, "
+            f"more than the {max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
         )
     return tuple(shape), dtype
 
 
-def check_npz_members(path: str | os.PathLike[str], what: str) -> None:
+def check_npz_members(path: str | os.PathLike[str], what: str, *, widen: bool = False) -> None:
     """Before anything is decompressed: every member's declared size (zip header) and `.npy` header must fit
-    `max_array_bytes()` in total. A no-op for files that are not zip archives."""
+    `max_array_bytes()` in total (with `widen`, the `.npy` members counted as float64, see `check_npy_header`).
+    A no-op for files that are not zip archives."""
     try:
         if not zipfile.is_zipfile(path):
             return
@@ -234,80 +245,164 @@ def check_npz_members(path: str | os.PathLike[str], what: str) -> None:
                     f"{what}: the archive expands to {declared / 2**20:.0f} MiB in {len(infos)} members, more than "
                     f"the {max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
                 )
+            held = 0.0
             for info in infos:
                 if info.filename.endswith(".npy"):
                     with zf.open(info) as member:  # reads (and inflates) only the header's first bytes
-                        check_npy_header(member, info.file_size, f"{what}:{info.filename}")
+                        shape, dtype = check_npy_header(member, info.file_size, f"{what}:{info.filename}", widen=widen)
+                    held += _widened(shape, dtype) if widen else 0.0
+            if held > max_array_bytes():
+                raise InputError(
+                    f"{what}: the arrays would take {held / 2**20:.0f} MiB as float64, more than the "
+                    f"{max_array_bytes() / 2**20:.0f} MiB egosim accepts; split the session"
+                )
     except (OSError, zipfile.BadZipFile, EOFError, NotImplementedError, RuntimeError) as exc:
         raise InputError(f"{what}: not a readable .npz archive ({type(exc).__name__}: {str(exc)[:100]})") from exc
 
 
-def refuse_infinite(values: np.ndarray, what: str = "positions") -> None:
-    """Missing values are NaN; ±inf is corrupt data, refused before a session turns it into "missing"."""
+def refuse_infinite(values: np.ndarray, what: str = "positions", offset: int = 0) -> None:
+    """Missing values are NaN; ±inf is corrupt data, refused before a session turns it into "missing".
+    `offset`: the frame index of `values[0]` when `values` is one chunk of a longer array (the message names the
+    index in the whole array)."""
     values = np.asarray(values)
     if values.dtype.kind == "f" and np.isinf(values).any():
-        where = ", ".join(str(int(i)) for i in np.argwhere(np.isinf(values))[0])
+        first = np.argwhere(np.isinf(values))[0]
+        first[0] += offset
+        where = ", ".join(str(int(i)) for i in first)
         raise InputError(
             f"{what} hold ±inf (first at index [{where}]); write missing keypoints as NaN (or leave them empty)"
         )
 
 
-def validate_session(session: Session | Session2D) -> None:
-    """The checks every imported session passes at the door (CLI and API alike), each an InputError that names
-    the field and the fix. NaN positions are missing keypoints (CONTRACT §2); everything else must be finite."""
-    values = session.positions if isinstance(session, Session) else session.pixels
-    what = "positions" if isinstance(session, Session) else "pixel coordinates"
-    refuse_infinite(values, what)
-    limit_value = MAX_COORDINATE_M if isinstance(session, Session) else 1e7
-    # reductions, not np.abs(values) > limit: no temporary as large as the session (uploads of 100s of MB, #19)
-    extreme = max(abs(float(np.nanmax(values, initial=0.0))), abs(float(np.nanmin(values, initial=0.0)))) if values.size else 0.0
-    if extreme > limit_value:
-        with np.errstate(invalid="ignore"):
-            big = np.abs(values) > limit_value
-        t = int(np.argwhere(big)[0][0 if isinstance(session, Session) else 1])
-        limit = f"{MAX_COORDINATE_M:g} m" if isinstance(session, Session) else "1e7 pixels"
+class CoordinateCheck:
+    """|coordinate| ≤ the limit (`MAX_COORDINATE_M` in 3D, 1e7 px in 2D), fed the whole array or chunk by chunk
+    along the frame axis (`feed(values, offset)`), with reductions only: no temporary as large as the session
+    (uploads of 100s of MB, #19). `finish()` raises the error naming the first frame beyond it."""
+
+    def __init__(self, three_d: bool = True) -> None:
+        self.three_d = three_d
+        self.limit = MAX_COORDINATE_M if three_d else 1e7
+        self.extreme = 0.0
+        self.first_frame: int | None = None
+
+    def feed(self, values: np.ndarray, offset: int = 0) -> None:
+        if not values.size:
+            return
+        extreme = max(abs(float(np.nanmax(values, initial=0.0))), abs(float(np.nanmin(values, initial=0.0))))
+        self.extreme = max(self.extreme, extreme)
+        if extreme > self.limit and self.first_frame is None:
+            with np.errstate(invalid="ignore"):
+                big = np.abs(values) > self.limit
+            self.first_frame = offset + int(np.argwhere(big)[0][0 if self.three_d else 1])
+
+    def finish(self) -> None:
+        if self.first_frame is None:
+            return
+        what = "positions" if self.three_d else "pixel coordinates"
+        limit = f"{MAX_COORDINATE_M:g} m" if self.three_d else "1e7 pixels"
         raise InputError(
-            f"{what} reach {float(np.nanmax(np.abs(values))):.3g} (first at frame {t}), beyond {limit}: the file "
+            f"{what} reach {self.extreme:.3g} (first at frame {self.first_frame}), beyond {limit}: the file "
             "is corrupt or its units are wrong; pass units=mm|cm|m or fix the file"
         )
-    conf = session.confidence
-    if not np.isfinite(conf).all() or (conf < 0).any() or (conf > 1 + 1e-6).any():
-        bad = conf[~(np.isfinite(conf) & (conf >= 0) & (conf <= 1 + 1e-6))]
-        raise InputError(f"confidence must be in [0, 1] (NaN or 0 = missing), got {float(bad.flat[0])!r}; rescale it")
-    if not (np.isfinite(session.fps) and 0 < session.fps <= 1e6):
-        raise InputError(f"frame rate must be a positive number up to 1e6, got {session.fps!r}; pass --fps N")
-    if isinstance(session, Session):
-        ts = np.asarray(session.timestamps, dtype=np.float64)
-        if not np.isfinite(ts).all():
+
+
+class TimestampCheck:
+    """Timestamps finite, strictly increasing, spanning ≤ `MAX_DURATION_S`: fed the whole array or chunk by chunk
+    (`feed`), `finish()` raises the first problem (non-finite before out of order, as for one whole array)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first: float | None = None
+        self.last: float | None = None
+        self.not_finite: tuple[int, float] | None = None
+        self.out_of_order: tuple[int, float, float] | None = None
+
+    def feed(self, ts: np.ndarray) -> None:
+        ts = np.asarray(ts, dtype=np.float64)
+        if not ts.size:
+            return
+        if self.not_finite is None:
+            bad = ~np.isfinite(ts)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                self.not_finite = (self.count + i, float(ts[i]))
+        if self.out_of_order is None:
+            seq = ts if self.last is None else np.concatenate(([self.last], ts))
+            start = self.count if self.last is None else self.count - 1
+            with np.errstate(invalid="ignore"):
+                wrong = np.diff(seq) <= 0
+            if wrong.any():
+                i = int(np.flatnonzero(wrong)[0])
+                self.out_of_order = (start + i, float(seq[i]), float(seq[i + 1]))
+        if self.first is None:
+            self.first = float(ts[0])
+        self.last = float(ts[-1])
+        self.count += ts.size
+
+    def finish(self) -> None:
+        if self.not_finite is not None:
+            frame, value = self.not_finite
             raise InputError(
-                f"timestamps must be finite, frame {int(np.flatnonzero(~np.isfinite(ts))[0])} is "
-                f"{float(ts[~np.isfinite(ts)][0])}; fix the time column or drop it (times then follow the frame rate)"
+                f"timestamps must be finite, frame {frame} is {value}; fix the time column or drop it (times then "
+                "follow the frame rate)"
             )
-        steps = np.diff(ts)
-        if (steps <= 0).any():
-            i = int(np.flatnonzero(steps <= 0)[0])
+        if self.out_of_order is not None:
+            i, before, after = self.out_of_order
             raise InputError(
-                f"timestamps must increase strictly, but frame {i + 1} ({float(ts[i + 1]):g} s) does not come after "
-                f"frame {i} ({float(ts[i]):g} s); sort the frames or drop the time column"
+                f"timestamps must increase strictly, but frame {i + 1} ({after:g} s) does not come after "
+                f"frame {i} ({before:g} s); sort the frames or drop the time column"
             )
-        if ts.size and ts[-1] - ts[0] > MAX_DURATION_S:
-            raise InputError(f"timestamps span {ts[-1] - ts[0]:.3g} s, more than {MAX_DURATION_S:g} s; are they in seconds?")
-    age, height = session.subject.age_months, session.subject.height_m
+        if self.count and self.last - self.first > MAX_DURATION_S:
+            raise InputError(
+                f"timestamps span {self.last - self.first:.3g} s, more than {MAX_DURATION_S:g} s; are they in seconds?"
+            )
+
+
+def check_fps(fps: float) -> None:
+    if not (np.isfinite(fps) and 0 < fps <= 1e6):
+        raise InputError(f"frame rate must be a positive number up to 1e6, got {fps!r}; pass --fps N")
+
+
+def validate_metadata(subject: Subject, provenance: Any, notes: Any) -> None:
+    """The non-array part of `validate_session`: subject ranges, provenance and notes as plain, bounded JSON."""
+    age, height = subject.age_months, subject.height_m
     for name, value, hi in (("subject age_months", age, 600.0), ("subject height_m", height, 3.0)):
         if value is None:
             continue
         if isinstance(value, bool) or not isinstance(value, int | float) or not (0 <= value <= hi):
             raise InputError(f"{name} must be a number in [0, {hi:g}] or absent, got {str(value)[:40]!r}")
     try:
-        meta = json.dumps({"provenance": session.provenance, "notes": session.notes}, allow_nan=False, default=str)
+        meta = json.dumps({"provenance": provenance, "notes": notes}, allow_nan=False, default=str)
     except (TypeError, ValueError) as exc:
         raise InputError(f"the session's provenance or notes are not plain JSON ({str(exc)[:80]}); re-create it") from exc
     if len(meta) > MAX_META_BYTES:
         raise InputError(f"the session's provenance and notes take {len(meta)} bytes, more than {MAX_META_BYTES}")
-    if not isinstance(session.notes, list) or not all(isinstance(n, str) for n in session.notes):
+    if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
         raise InputError("the session's notes must be a list of strings; re-create the file with egosim import")
-    if not isinstance(session.provenance, dict):
+    if not isinstance(provenance, dict):
         raise InputError("the session's provenance must be a JSON object; re-create the file with egosim import")
+
+
+def validate_session(session: Session | Session2D) -> None:
+    """The checks every imported session passes at the door (CLI and API alike), each an InputError that names
+    the field and the fix. NaN positions are missing keypoints (CONTRACT §2); everything else must be finite.
+    (`egosim.io.stream` runs the same checks chunk by chunk on canonical uploads.)"""
+    three_d = isinstance(session, Session)
+    values = session.positions if three_d else session.pixels
+    refuse_infinite(values, "positions" if three_d else "pixel coordinates")
+    coordinates = CoordinateCheck(three_d)
+    coordinates.feed(values)
+    coordinates.finish()
+    conf = session.confidence
+    if not np.isfinite(conf).all() or (conf < 0).any() or (conf > 1 + 1e-6).any():
+        bad = conf[~(np.isfinite(conf) & (conf >= 0) & (conf <= 1 + 1e-6))]
+        raise InputError(f"confidence must be in [0, 1] (NaN or 0 = missing), got {float(bad.flat[0])!r}; rescale it")
+    check_fps(session.fps)
+    if three_d:
+        times = TimestampCheck()
+        times.feed(session.timestamps)
+        times.finish()
+    validate_metadata(session.subject, session.provenance, session.notes)
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:

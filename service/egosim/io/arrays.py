@@ -45,8 +45,9 @@ def _load(path) -> np.ndarray | np.lib.npyio.NpzFile:
             magic = fh.read(6)
             fh.seek(0)
             if magic == b"\x93NUMPY":
-                check_npy_header(fh, os.path.getsize(path), name)
-        check_npz_members(path, name)  # declared sizes, before anything is decompressed
+                check_npy_header(fh, os.path.getsize(path), name, widen=True)
+        # declared sizes, before anything is decompressed; counted as the float64 arrays made of them
+        check_npz_members(path, name, widen=True)
     except (OSError, zipfile.BadZipFile, EOFError) as exc:
         raise InputError(f"{name}: not a readable NumPy file ({str(exc)[:100]})") from exc
     try:

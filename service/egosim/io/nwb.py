@@ -58,12 +58,12 @@ def _check_dataset(obj, part: str, key: str, total: list[float]) -> None:
 
 def _series(group) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray | None, float | None, str]]:
     out, total = [], [0.0]
-    for key in sorted(group.keys()):
-        obj = group[key]
-        if _text(getattr(obj, "attrs", {}).get("neurodata_type", "")) != "PoseEstimationSeries":
-            continue
+    series = [(key, group[key]) for key in sorted(group.keys())]
+    series = [(k, o) for k, o in series if _text(getattr(o, "attrs", {}).get("neurodata_type", "")) == "PoseEstimationSeries"]
+    for key, obj in series:  # every series' declared shapes, before any is read (and decompressed)
         for part in ("data", "confidence", "timestamps"):
             _check_dataset(obj, part, key, total)
+    for key, obj in series:
         data = np.asarray(obj["data"][()], dtype=np.float64)
         if data.ndim != 2 or data.shape[1] not in (2, 3):
             raise InputError(f"PoseEstimationSeries {key} has data shape {data.shape}, expected (frames, 2 or 3)")

@@ -8,6 +8,7 @@ import logging
 import re
 import shutil
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -55,8 +56,9 @@ def client_name(filename: str | None) -> str:
     return base or "the uploaded file"
 
 
-def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = "") -> Any:
-    """Import the spooled upload; every error names the client's file, never the server path it was spooled to."""
+def _guarded(read: Callable[[], Any], path: Path, name: str = "") -> Any:
+    """Run an importer on the spooled upload; every error names the client's file, never the server path it was
+    spooled to."""
     from egosim.api.errors import scrub_detail
 
     name = name or "the uploaded file"
@@ -64,7 +66,7 @@ def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: floa
     # the spooled file's own name ("upload.npz"; bare "upload" only where it starts a message)
     known.update({path.name: name} if path.suffix else {f"{path.name}:": f"{name}:"})
     try:
-        return _read_any(path, fmt, fps, age_months)
+        return read()
     except InputError as exc:
         exc.args = (scrub_detail(str(exc), known) or "the file cannot be read",)
         raise
@@ -72,6 +74,10 @@ def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: floa
         log.warning("importer failed on an upload", exc_info=True)
         reason = scrub_detail(f"{type(exc).__name__}: {str(exc)[:200]}", known)
         raise InputError(f"{name}: cannot read this file ({reason}); check its format or pass format=", http_status=422) from exc
+
+
+def _read_input(path: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = "") -> Any:
+    return _guarded(lambda: _read_any(path, fmt, fps, age_months), path, name)
 
 
 def _read_any(path: Path, fmt: str | None, fps: float | None, age_months: float | None) -> Any:
@@ -107,10 +113,20 @@ def _spool(upload: UploadFile, folder: Path) -> tuple[Path, str, int]:
 
 
 def _import(
-    ctx: JobContext, source: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = ""
+    ctx: JobContext, source: Path, fmt: str | None, fps: float | None, age_months: float | None, name: str = "",
+    sha256: str | None = None,
 ) -> tuple[Path, Any]:
+    """The canonical file to store and what the record needs of it (`egosim.io.stream.Imported`). A canonical 3D
+    session is checked and re-written chunk by chunk (bounded memory, #19/#20); other formats go through the
+    importers, which hold the session's arrays (bounded by EGOSIM_MAX_ARRAY_BYTES)."""
+    from egosim.io.stream import Imported, import_canonical
     from egosim.session import Session, save_session
 
+    canonical = source.parent / "session.npz"
+    if fmt in (None, "egosim"):
+        streamed = _guarded(lambda: import_canonical(source, canonical, age_months=age_months, sha256=sha256), source, name)
+        if streamed is not None:
+            return canonical, streamed
     session = _read_input(source, fmt, fps, age_months, name)
     if not isinstance(session, Session):
         raise InputError(
@@ -119,9 +135,8 @@ def _import(
         )
     if age_months is not None:
         session.subject.age_months = age_months
-    canonical = source.parent / "session.npz"
     save_session(session, canonical)
-    return canonical, session
+    return canonical, Imported.of(session)
 
 
 @router.post(
@@ -151,13 +166,13 @@ def upload_session(
         existing = db.scalar(select(SessionRecord).where(SessionRecord.lab_id == lab.id, SessionRecord.upload_key == upload_key))
         if existing is not None:
             return SessionCreated.model_validate(existing).model_copy(update={"duplicate": True})
-        canonical, session = _import(ctx, source, format, fps, age_months, client_name(file.filename))
+        canonical, session = _import(ctx, source, format, fps, age_months, client_name(file.filename), content_sha)
         summary = session.summary()
         session_id = new_id()
         record = SessionRecord(
             id=session_id, lab_id=lab.id, name=(name or "").replace("\x00", "")[:300], content_sha256=content_sha, upload_key=upload_key,
             format=str(summary["format"])[:64], frames=int(summary["frames"]), keypoints=int(summary["keypoints"]),
-            fps=float(summary["fps"]), age_months=session.subject.age_months, size_bytes=size,
+            fps=float(summary["fps"]), age_months=session.age_months, size_bytes=size,
             storage_key=ctx.storage.put_session(session_id, canonical), notes=[str(n)[:1000] for n in session.notes[:50]],
         )
         db.add(record)
