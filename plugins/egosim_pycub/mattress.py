@@ -107,6 +107,7 @@ class UndersideSampler:
         self.points = np.vstack(points)
         self.links = np.concatenate(links)
         self.order = np.unique(self.links)
+        self._slot = np.searchsorted(self.order, self.links)  # each point's link, as an index into `order`
         info = pb.getDynamicsInfo(robot, -1, physicsClientId=client)
         self._base_inertial = pb.invertTransform(info[3], info[4])  # base inertial frame -> URDF frame
 
@@ -130,12 +131,15 @@ class UndersideSampler:
         bottoms = np.array([pb.getAABB(self.robot, int(i), physicsClientId=c)[0][2] for i in self.order])
         near = bottoms < bottoms.min() + REACH_M  # links wholly above the band cannot press
         rot, pos = self._frames()
-        pick = near[np.searchsorted(self.order, self.links)]
-        k = np.searchsorted(self.order, self.links[pick])
-        world = np.einsum("nij,nj->ni", rot[k], self.points[pick]) + pos[k]
-        links = self.links[pick]
-        band = world[:, 2] < world[:, 2].min() + REACH_M
-        world, links = world[band], links[band]
+        pick = np.flatnonzero(near[self._slot])
+        k = self._slot[pick]
+        local = self.points[pick]
+        # heights first, then the whole position only of the points in the band (the same arithmetic)
+        z = np.einsum("nj,nj->n", rot[k, 2], local) + pos[k, 2]
+        band = np.flatnonzero(z < z.min() + REACH_M)
+        k = k[band]
+        world = np.einsum("nij,nj->ni", rot[k], local[band]) + pos[k]
+        links = self.links[pick[band]]
         cell = np.floor(world[:, :2] / GRID_M).astype(np.int64)
         key = cell[:, 0] * 1_000_003 + cell[:, 1]
         first = np.lexsort((world[:, 2], key))
