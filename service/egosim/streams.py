@@ -42,6 +42,14 @@ BODY_SCENE_TOPIC = "/scene/body"
 INPUT_COLOR = (1.0, 0.55, 0.0, 1.0)
 RETARGETED_COLOR = (0.1, 0.6, 1.0, 1.0)
 SHAPES = ("box", "sphere", "ellipsoid", "cylinder", "capsule", "mesh")
+#: Poses (/tf, skeletons) are quantised to multiples of 2^-20 (0.95 µm, and 1e-6 of a unit quaternion): far below
+#: any physical meaning, and the zeroed low mantissa bits halve the compressed size of /tf (81 → 34 kB for 60
+#: MIMo frames).
+QUANTUM = 2.0**-20
+
+
+def _quantised(values: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(values, dtype=np.float64) / QUANTUM) * QUANTUM
 
 
 def stamp(log_time_ns: int) -> dict[str, int]:
@@ -157,8 +165,8 @@ class McapSink:
         m = self._foxglove.messages
         channel = self._typed(topic, "FrameTransforms")
         ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
-        t = np.asarray(translations, dtype=np.float64).tolist()
-        q = np.asarray(quaternions_wxyz, dtype=np.float64).tolist()
+        t = _quantised(translations).tolist()
+        q = _quantised(quaternions_wxyz).tolist()
         if not (len(parents) == len(children) == len(t) == len(q)):
             raise ValueError(f"{len(parents)} parents, {len(children)} children, {len(t)} translations and "
                              f"{len(q)} rotations: one of each per transform")  # fmt: skip
@@ -245,11 +253,12 @@ class McapSink:
         spheres = [
             m.SpherePrimitive(pose=m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=identity), size=size,
                               color=colour)  # fmt: skip
-            for p in pts[seen].tolist()
+            for p in _quantised(pts[seen]).tolist()
         ]
         index = {n: i for i, n in enumerate(names)}
         ends = [(index[a], index[b]) for a, b in bones if a in index and b in index and seen[index[a]] and seen[index[b]]]
-        line_points = [m.Point3(x=p[0], y=p[1], z=p[2]) for i, j in ends for p in (pts[i].tolist(), pts[j].tolist())]
+        rows = _quantised(np.where(seen[:, None], pts, 0.0)).tolist()
+        line_points = [m.Point3(x=p[0], y=p[1], z=p[2]) for i, j in ends for p in (rows[i], rows[j])]
         lines = [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, pose=m.Pose(orientation=identity),
                                  thickness=radius_m, points=line_points, color=colour)] if line_points else []  # fmt: skip
         ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))

@@ -114,7 +114,9 @@ def test_sink_writes_foxglove_typed_channels_and_real_json_schemas(tmp_path):
     assert image["format"] == "png" and image["frame_id"] == "eye_left" and image["timestamp"] == {"sec": 0, "nsec": 5}
     np.testing.assert_array_equal(np.asarray(Image.open(io.BytesIO(image["data"]))), rgb)  # lossless
     [(_, tf)] = read_messages(path, "/tf")
-    assert tf["transforms"][0]["translation"] == {"x": 0.1, "y": 0.2, "z": 0.3}
+    moved = tf["transforms"][0]["translation"]
+    assert [moved[k] for k in "xyz"] == pytest.approx([0.1, 0.2, 0.3], abs=2.0**-21)  # quantised to 2^-20 m
+    assert moved["x"] != 0.1 and (moved["x"] * 2**20).is_integer()
 
 
 def test_jpeg_option_and_refusals(tmp_path):
