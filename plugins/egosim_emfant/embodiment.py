@@ -53,34 +53,14 @@ class EmfantEmbodiment(Embodiment):
     manifest = MANIFEST
 
     def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
-        super().__init__(calibration, options)
+        super().__init__(calibration, options)  # each option checked against the manifest's declarations
         o = self.options
-        if o["tracker"] not in TRACKERS:
-            raise InputError(f"option tracker must be one of {list(TRACKERS)}, got {o['tracker']!r}")
         allowed = (*(ENGINE_ROOT_ASSIST if o["tracker"] == "engine" else ROOT_ASSIST), AUTO)
-        if o["root_assist"] not in allowed:
+        if o["root_assist"] not in allowed:  # the one combination the declarations cannot say
             raise InputError(
                 f"option root_assist must be one of {list(allowed)} with tracker {o['tracker']!r}, got {o['root_assist']!r}"
             )
-        limit = o["root_limit_body_weights"]
-        if limit is not None and not (isinstance(limit, (int, float)) and 0.0 <= float(limit) <= 10.0):
-            raise InputError(f"option root_limit_body_weights must be in [0, 10] or null, got {limit!r}")
-        if not (10.0 <= float(o["control_rate_hz"]) <= 1000.0):
-            raise InputError(f"option control_rate_hz must be in [10, 1000], got {o['control_rate_hz']!r}")
-        rate = o["output_rate_hz"]
-        if rate is not None and not (0 < float(rate) <= 1000):
-            raise InputError(f"option output_rate_hz must be in (0, 1000] or null, got {rate!r}")
-        skin = int(o["skin_sensors"])
-        if skin < 0 or skin > 50000:
-            raise InputError(f"option skin_sensors must be between 0 and 50000, got {skin}")
-        low = o["smoothing_hz"]
-        if not (low is None or low == AUTO or (isinstance(low, (int, float)) and not isinstance(low, bool) and low >= 0)):
-            raise InputError(f"option smoothing_hz must be \"auto\", a cutoff in Hz (≥ 0) or null, got {low!r}")
-        if not isinstance(o["separate_body_parts"], bool):
-            raise InputError(f"option separate_body_parts must be true or false, got {o['separate_body_parts']!r}")
         self.rhythms = o["rhythms"]
-        if not isinstance(self.rhythms, bool):
-            raise InputError(f"option rhythms must be true or false, got {self.rhythms!r}")
         self.kinematic: InfantModel = build_model(calibration, muscles=False, rhythms=self.rhythms)
         self._base_ranges = self.kinematic.lengthranges
 

@@ -163,12 +163,7 @@ def interval_specific_force(m: mujoco.MjModel, rec: Recording, site: str = "vest
 def _vision_setup(m, modalities, options, rec, details):
     if "vision" not in modalities:
         return None, 1
-    width, height = int(options["vision_width"]), int(options["vision_height"])
-    if not (8 <= width <= 1000 and 8 <= height <= 1000):
-        from egosim.errors import InputError
-
-        raise InputError(f"options vision_width and vision_height must be between 8 and 1000 pixels, got {width} "
-                         f"and {height}")
+    width, height = int(options["vision_width"]), int(options["vision_height"])  # in [8, 1000] (the manifest)
     try:
         renderer = _renderer(m, width, height)
     except Exception as exc:  # no GL at all: say so, keep the other streams

@@ -18,56 +18,16 @@ from scipy.signal import butter, sosfiltfilt
 from egosim_mimo.contacts import ContactResolver
 from egosim_mimo.filtering import CONFIDENCE_POWER, smooth_targets
 from egosim_mimo.ik import KeypointIK, solve_sequence
-from egosim_mimo.joints import JOINT_SETS
 from egosim_mimo.manifest import MANIFEST
 from egosim_mimo.model import build_model
 
 #: `resolve_contacts`: overlap left between body parts (0.3 mm: a light touch, ≈ 0.01 N through the soft skin).
 CONTACT_OVERLAP_M = 3e-4
-FIXATE_CHOICES = ("none", "left_hand", "right_hand", "hands")
-REST_CHOICES = ("height", "tilt", "off")
 #: A frame is flagged when its IK residual exceeds this (mm) or more than this many joints sit at a limit.
 FLAG_RESIDUAL_MM = 15.0
 FLAG_LIMIT_JOINTS = 6
 #: A Neck keypoint closer than this (m) to the shoulder midpoint is taken to be that midpoint.
 NECK_TOLERANCE_M = 0.003
-
-
-def check_options(options: Mapping[str, Any]) -> None:
-    """Refuse option values that cannot work, with one line that says what to pass instead."""
-
-    def number(key: str, lo: float, hi: float) -> None:
-        value = options[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
-            raise InputError(f"option {key}={value!r} for embodiment 'mimo' must be a number in [{lo:g}, {hi:g}]")
-
-    for key in ("smoothing_hz", "target_smoothing_hz"):
-        if options[key] != AUTO:
-            number(key, 0, 1000)
-    number("max_iterations", 1, 10_000)
-    number("tolerance_mm", 1e-6, 100)
-    number("posture_weight", 0, 1)
-    number("smoothness_weight", 0, 1)
-    number("vision_width", 8, 2048)
-    number("vision_height", 8, 2048)
-    number("vision_fov_deg", 5, 170)
-    number("vision_every", 1, 10_000)
-    number("touch_scale", 0.25, 100)
-    if options["joint_set"] not in JOINT_SETS:
-        raise InputError(f"option joint_set={options['joint_set']!r} for embodiment 'mimo' must be one of {JOINT_SETS}")
-    if options["fixate"] not in FIXATE_CHOICES:
-        raise InputError(f"option fixate={options['fixate']!r} for embodiment 'mimo' must be one of {FIXATE_CHOICES}")
-    for key in ("floor", "self_touch_only", "confidence_weighting", "resolve_contacts"):
-        if not isinstance(options[key], bool):
-            raise InputError(f"option {key}={options[key]!r} for embodiment 'mimo' must be true or false")
-    if options["floor_height_m"] is not None:
-        number("floor_height_m", -1000, 1000)
-    if options["rest"] not in REST_CHOICES:
-        raise InputError(f"option rest={options['rest']!r} for embodiment 'mimo' must be one of {REST_CHOICES}")
-    number("rest_max_tilt_deg", 0, 30)
-    number("mattress_stiffness_pa_per_m", 1e3, 1e9)
-    if options["body_mass_kg"] is not None:
-        number("body_mass_kg", 0.5, 200)
 
 
 def _cutoff(option: Any, noise: NoiseEstimate) -> float:
@@ -120,8 +80,7 @@ class MimoEmbodiment(Embodiment):
     manifest = MANIFEST
 
     def __init__(self, calibration: BodyCalibration, options: Mapping[str, Any] | None = None) -> None:
-        super().__init__(calibration, options)
-        check_options(self.options)
+        super().__init__(calibration, options)  # options checked against the manifest's declarations
         self.neck_lift = 0.0
         self.body = build_model(calibration, joint_set=self.options["joint_set"], body_mass_kg=self.options["body_mass_kg"])
         self.model = self.body.compile()

@@ -6,7 +6,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from egosim.errors import InputError
 from egosim.keypoints import INDEX
 from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 from scipy.spatial.transform import Rotation
@@ -17,33 +16,13 @@ from .head import NECK, head_report
 from .kinematics import BODY_JOINTS, UNOBSERVED, IcubKinematics
 from .manifest import MANIFEST
 from .retarget import require_placement, retarget_frames, weights_from_options
-from .vision import RENDERERS
-
-FIXATE_CHOICES = ("none", "left_hand", "right_hand")
 
 
 class PyCubEmbodiment(Embodiment):
     manifest = MANIFEST
 
     def __init__(self, calibration, options: Mapping[str, Any] | None = None) -> None:
-        super().__init__(calibration, options)
-        o = self.options
-        if o["fixate"] not in FIXATE_CHOICES:
-            raise InputError(f"pycub option fixate={o['fixate']!r} is not one of {FIXATE_CHOICES}")
-        if o["vision_renderer"] not in RENDERERS:
-            raise InputError(f"pycub option vision_renderer={o['vision_renderer']!r} is not one of {RENDERERS}")
-        if not 0 <= float(o["vision_mesh_mm"]) <= 50:
-            raise InputError(f"pycub option vision_mesh_mm must be in [0, 50] mm, got {o['vision_mesh_mm']!r}")
-        for key in ("vision_width", "vision_height", "vision_every", "max_iterations", "solver_iterations"):
-            if not (isinstance(o[key], int) and o[key] > 0):
-                raise InputError(f"pycub option {key} must be a positive integer, got {o[key]!r}")
-        if not 0 < float(o["contact_distance"]) <= 0.05:
-            raise InputError(f"pycub option contact_distance must be in (0, 0.05] m, got {o['contact_distance']!r}")
-        for key in ("head_weight", "clearance_weight"):
-            if not (isinstance(o[key], (int, float)) and 0 <= float(o[key]) < 1e6):
-                raise InputError(f"pycub option {key} must be a number >= 0, got {o[key]!r}")
-        if not 0 <= float(o["limit_margin_deg"]) < 10:
-            raise InputError(f"pycub option limit_margin_deg must be in [0, 10), got {o['limit_margin_deg']!r}")
+        super().__init__(calibration, options)  # options checked against the manifest's declarations
         self.files = data.locate()
         self.kin = IcubKinematics(self.files.urdf)
         self._replayer = None
