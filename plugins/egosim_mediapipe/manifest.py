@@ -16,7 +16,7 @@ MANIFEST = EstimatorManifest(
     requires=("mediapipe", "cv2"),
     default_options={
         "static_image_mode": False,  # False: detect once, then track the landmarks from frame to frame
-        "smooth_landmarks": True,
+        "smooth_landmarks": False,  # MediaPipe's landmark filter lags motion: 37.6 -> 35.6 mm on the Pose2Sim demo (docs/video.md)
         "min_detection_confidence": 0.5,
         "min_tracking_confidence": 0.5,
     },

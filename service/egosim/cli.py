@@ -108,6 +108,8 @@ def cmd_triangulate(args: argparse.Namespace) -> int:
 
     if is_video_views(args.views):  # CONTRACT §11: videos are pose-estimated first (docs/video.md)
         return cmd_triangulate_videos(args)
+    if args.max_reprojection_px is None:
+        args.max_reprojection_px = 15.0
 
     from egosim.io import write_output
     from egosim.triangulation import triangulate_people
@@ -295,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--fps", type=float)
     p.add_argument("--min-confidence", type=float, default=0.3, dest="min_confidence")
-    p.add_argument("--max-reprojection-px", type=float, default=15.0, dest="max_reprojection_px")
+    p.add_argument("--max-reprojection-px", type=float, default=None, dest="max_reprojection_px",
+                   help="switch off a camera for a keypoint above this error (default 15; 20 for videos)")
     p.add_argument("--up-axis", dest="up_axis", choices=["x", "y", "z", "-x", "-y", "-z"])
     p.add_argument("--report", help="also write per-keypoint and per-frame reprojection errors (JSON)")
     p.add_argument("--person", default="auto", help="who to triangulate when several people are in view: auto (the "

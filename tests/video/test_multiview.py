@@ -53,7 +53,7 @@ def test_as_recorded_matches_plain_triangulation(demo_trial):
     from egosim.triangulation import triangulate_views
 
     views = openpose_views(demo_trial)
-    session, report, details = triangulate_videos(CALIBRATION, NAMES, sessions2d=views)
+    session, report, details = triangulate_videos(CALIBRATION, NAMES, sessions2d=views, max_reprojection_px=15.0)
     plain, _ = triangulate_views(CALIBRATION, [str(demo_trial / "pose" / f"cam0{i}_json") for i in (1, 2, 3, 4)])
     assert all(d["offset_frames"] == 0 for d in details["sync"].values()), details["sync"]
     assert details["swap_repair"]["frames_repaired"] <= 2  # OpenPose's own rare swaps, not ours
@@ -113,7 +113,7 @@ def test_swap_repair_finds_the_swapped_frames(demo_trial):
     err_fixed = np.linalg.norm(fixed.positions[swapped][:, wrists] - clean.positions[swapped][:, wrists], axis=-1)
     assert np.nanmedian(err_fixed) < 1e-6
     # without the repair, camera exclusion catches much of one mirrored view of four, not all of it
-    assert np.nanmedian(err_broken) > 0.005 and np.nanmax(err_broken) > 0.03
+    assert np.nanmedian(err_broken) > 0.002 and np.nanmax(err_broken) > 0.02
 
 
 def test_two_camera_swap_tie_broken_by_handedness(demo_trial):

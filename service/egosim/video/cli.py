@@ -11,6 +11,9 @@ from typing import Any
 from egosim.errors import InputError
 from egosim.video.decode import is_video_path
 
+#: camera exclusion threshold for videos: MediaPipe's keypoints scatter more than OpenPose's (docs/video.md)
+VIDEO_MAX_REPROJECTION_PX = 20.0
+
 
 def _estimator_options(pairs) -> dict[str, Any]:
     from egosim.cli import parse_option_pairs
@@ -49,6 +52,8 @@ def cmd_triangulate_videos(args: argparse.Namespace) -> int:
     from egosim.video.multiview import triangulate_videos, video_summary
 
     show = progress_printer(sys.stderr.isatty())
+    if args.max_reprojection_px is None:
+        args.max_reprojection_px = VIDEO_MAX_REPROJECTION_PX
     session, report, details = triangulate_videos(
         args.calibration, list(args.views), estimator=args.estimator,
         estimator_options=_estimator_options(args.estimator_option), offsets=args.offset, sync=args.sync,

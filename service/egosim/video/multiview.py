@@ -166,7 +166,7 @@ def triangulate_videos(
     max_offset_s: float = MAX_OFFSET_S,
     swap_repair: bool = True,
     min_confidence: float = 0.3,
-    max_reprojection_px: float = 15.0,
+    max_reprojection_px: float = 20.0,
     up_axis: str | None = None,
     person: str | int | None = None,
     association_px: float = ASSOCIATION_PX,
