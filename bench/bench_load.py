@@ -23,6 +23,7 @@ import argparse
 import asyncio
 import contextlib
 import datetime as dt
+import json
 import os
 import platform
 import socket
@@ -130,6 +131,66 @@ def choose_embodiment() -> str:
     return available[0]
 
 
+class RawConnection:
+    """One keep-alive HTTP/1.1 connection that sends prepared requests and reads the answer's status and body —
+    a load generator that costs the 2-core machine a small fraction of what httpx does per request (httpx alone
+    topped out near 190 polls/s here, so it, not the server, set the figures; `--client httpx` keeps it)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host, self.port = host, port
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def _connect(self) -> None:
+        self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self.reader = self.writer = None
+
+    async def request(self, head: bytes, body: bytes = b"") -> tuple[int, bytes]:
+        for attempt in (0, 1):  # a keep-alive connection the server closed between requests: reconnect once
+            if self.writer is None:
+                await self._connect()
+            try:
+                self.writer.write(head + body)
+                await self.writer.drain()
+                header = await self.reader.readuntil(b"\r\n\r\n")
+                break
+            except (ConnectionError, asyncio.IncompleteReadError):
+                self.close()
+                if attempt:
+                    raise
+        status = int(header[9:12])
+        lower = header.lower()
+        start = lower.find(b"\r\ncontent-length:")
+        if start >= 0:
+            end = lower.index(b"\r\n", start + 2)
+            payload = await self.reader.readexactly(int(lower[start + 17 : end]))
+        elif b"transfer-encoding: chunked" in lower:
+            chunks = []
+            while size := int((await self.reader.readuntil(b"\r\n")).strip(), 16):
+                chunks.append(await self.reader.readexactly(size))
+                await self.reader.readexactly(2)
+            await self.reader.readexactly(2)
+            payload = b"".join(chunks)
+        else:
+            payload = b""
+        if b"\r\nconnection: close" in lower:
+            self.close()
+        return status, payload
+
+
+def raw_request(method: str, path: str, host: str, key: str | None, body: bytes = b"") -> bytes:
+    lines = [f"{method} {path} HTTP/1.1", f"Host: {host}"]
+    if key:
+        lines.append(f"X-API-Key: {key}")
+    if body or method == "POST":
+        lines += ["Content-Type: application/json", f"Content-Length: {len(body)}"]
+    return ("\r\n".join(lines) + "\r\n\r\n").encode()
+
+
 async def load(url: str, key: str, session_path: Path, embodiment: str, args: argparse.Namespace) -> dict:
     limits = httpx.Limits(max_connections=args.pollers + args.submitters + 10,
                           max_keepalive_connections=args.pollers + args.submitters + 10,
@@ -150,39 +211,66 @@ async def load(url: str, key: str, session_path: Path, embodiment: str, args: ar
         job_id = r.json()["id"]
         stop_at = time.perf_counter() + args.duration
 
+        host, port = url.removeprefix("http://").rsplit(":", 1)
+        raw = args.client == "raw"
+        job_body = json.dumps(job).encode()
+        poll_head = raw_request("GET", f"/api/v1/jobs/{job_id}", host, key)
+        submit_head = raw_request("POST", "/api/v1/jobs", host, key, job_body)
+        health_head = raw_request("GET", "/healthz", host, None)
+
         async def timed(call, expected: int, into: list[float], kind: str) -> None:
             started = time.perf_counter()
             try:
-                r = await call()
-            except httpx.HTTPError as exc:
+                status = await asyncio.wait_for(call(), REQUEST_TIMEOUT_S)
+            except (httpx.HTTPError, OSError, asyncio.IncompleteReadError, TimeoutError) as exc:
                 outcomes[f"{kind} {type(exc).__name__}"] += 1
                 return
             into.append((time.perf_counter() - started) * 1000)
-            outcomes[f"{kind} {r.status_code}" if r.status_code != expected else f"{kind} ok"] += 1
+            outcomes[f"{kind} {status}" if status != expected else f"{kind} ok"] += 1
+
+        def caller(head: bytes, body: bytes, fallback):
+            """A call returning the status: over its own raw connection, or through httpx."""
+            if not raw:
+                return lambda: _status(fallback())
+            conn = RawConnection(host, int(port))
+
+            async def call() -> int:
+                try:
+                    return (await conn.request(head, body))[0]
+                except BaseException:
+                    conn.close()
+                    raise
+
+            return call
 
         async def poller(i: int) -> None:
+            call = caller(poll_head, b"", lambda: client.get(f"/api/v1/jobs/{job_id}"))
             await asyncio.sleep(args.poll_interval * i / args.pollers)  # spread the first wave
             while time.perf_counter() < stop_at:
-                await timed(lambda: client.get(f"/api/v1/jobs/{job_id}"), 200, poll_ms, "poll")
+                await timed(call, 200, poll_ms, "poll")
                 await asyncio.sleep(args.poll_interval)
 
         async def submitter(i: int) -> None:
+            call = caller(submit_head, job_body, lambda: client.post("/api/v1/jobs", json=job))
             await asyncio.sleep(args.submit_interval * i / max(1, args.submitters))
             while time.perf_counter() < stop_at:
-                await timed(lambda: client.post("/api/v1/jobs", json=job), 202, submit_ms, "submit")
+                await timed(call, 202, submit_ms, "submit")
                 await asyncio.sleep(args.submit_interval)
 
         async def sampler() -> None:
+            call = caller(health_head, b"", lambda: prober.get("/healthz"))
             while time.perf_counter() < stop_at:
-                await timed(lambda: prober.get("/healthz"), 200, health_ms, "healthz")
+                await timed(call, 200, health_ms, "healthz")
                 await asyncio.sleep(0.1)
 
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         await asyncio.gather(*(poller(i) for i in range(args.pollers)), *(submitter(i) for i in range(args.submitters)),
                              sampler())
         elapsed = time.perf_counter() - started
+        after = caller(health_head, b"", lambda: prober.get("/healthz"))
         for _ in range(3):  # right after the load
-            await timed(lambda: prober.get("/healthz"), 200, health_ms, "healthz")
+            await timed(after, 200, health_ms, "healthz")
+        client_cpu = time.process_time() - cpu_started
     errors = sum(n for what, n in outcomes.items() if not what.endswith(" ok"))
     busy = sum(n for what, n in outcomes.items() if what.endswith(" 503"))
     requests = sum(outcomes.values())
@@ -191,7 +279,12 @@ async def load(url: str, key: str, session_path: Path, embodiment: str, args: ar
         "poll_p50": pct(poll_ms, 50), "poll_p99": pct(poll_ms, 99), "submit_p50": pct(submit_ms, 50),
         "submit_p99": pct(submit_ms, 99), "healthz_p99": pct(health_ms, 99), "healthz_n": len(health_ms),
         "outcomes": dict(sorted(outcomes.items())),
+        "client_cpu_ms_per_request": 1000 * client_cpu / max(1, requests),
     }
+
+
+async def _status(response) -> int:
+    return (await response).status_code
 
 
 def run_backend(entry: str, args: argparse.Namespace, workdir: Path, session_path: Path, embodiment: str) -> dict:
@@ -218,10 +311,20 @@ def run_backend(entry: str, args: argparse.Namespace, workdir: Path, session_pat
             env["EGOSIM_QUEUE_PREFIX"] = f"egosim-bench-{uuid.uuid4().hex[:8]}"
             stack.enter_context(worker(env, workdir / f"{name}-worker.log"))
         database_url = env.get("EGOSIM_DATABASE_URL") or f"sqlite:///{(data_dir / 'egosim.sqlite3').resolve()}"
-        url, _ = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
+        url, pid = stack.enter_context(served(env, workdir / f"{name}-serve.log"))
         key = make_key(database_url)
         print(f"{name}: {args.pollers} pollers + {args.submitters} submitters for {args.duration:g} s ...", file=sys.stderr)
-        return asyncio.run(load(url, key, session_path, embodiment, args))
+        before = process_cpu_s(pid)
+        result = asyncio.run(load(url, key, session_path, embodiment, args))
+        # The API process alone (its job child processes are not counted): what one request costs the server.
+        result["server_cpu_ms_per_request"] = 1000 * (process_cpu_s(pid) - before) / max(1, result["requests"])
+        return result
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of one process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def ms(value: float | None) -> str:
@@ -234,20 +337,21 @@ def table(results: dict[str, dict], args: argparse.Namespace) -> str:
         "",
         f"{args.pollers} pollers (every {args.poll_interval:g} s) + {args.submitters} submitters (every "
         f"{args.submit_interval:g} s) for {args.duration:g} s, `egosim serve` with {args.workers} in-process worker(s), "
-        f"in-flight bound {args.max_in_flight or 'default'}; "
+        f"in-flight bound {args.max_in_flight or 'default'}, {args.client} client; "
         f"{platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end "
         "(client and server on the same machine).",
         "",
         "| backend | requests | req/s | poll p50 ms | poll p99 ms | submit p50 ms | submit p99 ms | errors (503) "
-        "| /healthz p99 ms | targets met |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| /healthz p99 ms | server / client CPU ms per request | targets met |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         met = (r["errors"] <= TARGETS["errors"] and (r["poll_p99"] or 1e9) <= TARGETS["poll_p99_ms"]
                and (r["healthz_p99"] or 1e9) <= TARGETS["healthz_p99_ms"])
         lines.append(f"| {name} | {r['requests']} | {r['rps']:.0f} | {ms(r['poll_p50'])} | {ms(r['poll_p99'])} | "
                      f"{ms(r['submit_p50'])} | {ms(r['submit_p99'])} | {r['errors']} ({r['busy_503']}) | "
-                     f"{ms(r['healthz_p99'])} | {'yes' if met else 'no'} |")
+                     f"{ms(r['healthz_p99'])} | {r['server_cpu_ms_per_request']:.2f} / {r['client_cpu_ms_per_request']:.2f} | "
+                     f"{'yes' if met else 'no'} |")
     lines += ["", f"Targets (#19): {TARGETS['errors']} errors, poll p99 ≤ {TARGETS['poll_p99_ms']:g} ms, /healthz p99 ≤ "
               f"{TARGETS['healthz_p99_ms']:g} ms.", ""]
     for name, r in results.items():
@@ -268,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--submit-interval", type=float, default=5.0, help="seconds between one submitter's jobs")
     parser.add_argument("--workers", type=int, default=1, help="in-process job workers of the server")
     parser.add_argument("--max-in-flight", type=int, help="the server's EGOSIM_API_MAX_IN_FLIGHT (default: its own)")
+    parser.add_argument("--client", choices=("raw", "httpx"), default="raw",
+                        help="load generator: prepared requests on raw keep-alive connections (light), or httpx")
     parser.add_argument("--out", type=Path, help="also write the markdown table here")
     args = parser.parse_args(argv)
     embodiment = choose_embodiment()

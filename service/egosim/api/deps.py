@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Annotated
+from collections.abc import Callable, Iterator
+from typing import Annotated, TypeVar
 
 from fastapi import Depends, HTTPException, Query, Request, Security
 from fastapi.security import APIKeyHeader
 from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from egosim.api.guard import FailedKeyLimiter, client_address
 from egosim.db.keys import authenticate
@@ -16,6 +17,7 @@ from egosim.db.models import Lab
 from egosim.jobs.context import JobContext
 from egosim.jobs.dispatch import Dispatcher
 
+T = TypeVar("T")
 api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False, description="a lab's API key (egosim keys create)")
 
 
@@ -57,6 +59,25 @@ def current_lab(request: Request, ctx: ContextDep, key: Annotated[str | None, Se
 
 
 LabDep = Annotated[Lab, Depends(current_lab)]
+KeyHeader = Annotated[str | None, Security(api_key_header)]
+
+
+async def as_lab(request: Request, key: str | None, work: Callable[[Lab, Session], T]) -> T:
+    """`work(lab, db)` after authentication, both in one worker thread, for the endpoints clients poll.
+
+    The dependency route (a sync `current_lab`, a sync `get_db` entered and left in threads of their own, a sync
+    endpoint) costs four hand-overs between the event loop and worker threads per request; under load each one
+    queues for the GIL and a thread wake-up, and together they were the largest part of a job poll's CPU
+    (py-spy, docs/reliability.md). Errors are the same: 401/429 from `current_lab`, HTTPExceptions from `work`.
+    """
+    ctx: JobContext = request.app.state.ctx
+
+    def run() -> T:
+        lab = current_lab(request, ctx, key)
+        with ctx.db.session() as db:
+            return work(lab, db)
+
+    return await run_in_threadpool(run)
 
 
 #: query parameters of the list endpoints

@@ -5,15 +5,27 @@ from __future__ import annotations
 import logging
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
 
 from egosim import registry
-from egosim.api.deps import ContextDep, DbDep, DispatcherDep, EmbodimentQuery, LabDep, LimitQuery, OffsetQuery, page
+from egosim.api.deps import (
+    ContextDep,
+    DbDep,
+    DispatcherDep,
+    EmbodimentQuery,
+    KeyHeader,
+    LabDep,
+    LimitQuery,
+    OffsetQuery,
+    as_lab,
+    page,
+)
 from egosim.api.routes.sessions import is_id, owned_session
 from egosim.api.schemas import AnnotationOut, JobCreate, JobCreated, JobList, JobOut, JobStatus, Problem
-from egosim.db.models import Annotation, Job, SessionRecord, utcnow
+from egosim.db.models import Annotation, Job, Lab, SessionRecord, utcnow
 from egosim.errors import InputError
 
 log = logging.getLogger("egosim.api")
@@ -130,8 +142,12 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobOut, responses=_ERRORS, response_model_exclude_none=True)
-def get_job(lab: LabDep, db: DbDep, job_id: str) -> JobOut:
-    return JobOut.model_validate(owned_job(db, lab.id, job_id))
+async def get_job(request: Request, key: KeyHeader, job_id: str) -> Response:
+    # The endpoint clients poll: authentication, the read and the JSON in one worker thread (deps.as_lab).
+    def read(lab: Lab, db: Session) -> bytes:
+        return JobOut.model_validate(owned_job(db, lab.id, job_id)).model_dump_json(exclude_none=True).encode()
+
+    return Response(await as_lab(request, key, read), media_type="application/json")
 
 
 @router.post(
