@@ -17,9 +17,9 @@ job's run time (`finished_at - started_at`: fetching the session, the pipeline, 
 `timings.total`, and submit-to-succeeded as the client sees it; the best of N each, and the ratio S3 / local.
 `--api-upload-mb M`: `egosim serve` in a subprocess on each backend, with EGOSIM_MAX_UPLOAD_BYTES and
 EGOSIM_MAX_ARRAY_BYTES raised, gets one canonical session of about M MB (bench_upload_memory.big_session: barely
-compressible); its peak RSS (VmHWM) before and after the 201. The upload itself streams (spool in 1 MB chunks,
-multipart to the store), but the importer validates the session by loading its arrays, so this peak is the
-importer's, not the store's: compare with the `upload` rows above.
+compressible); its peak RSS (VmHWM) before and after the 201. The upload streams (spool in 1 MB chunks, the
+canonical import chunk by chunk, multipart to the store); bench_upload_memory.py measures the same per size,
+with the figures before the chunked import.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ Layout under ``s3://BUCKET/PREFIX/`` (keys are built here from server-made ids a
 
     sessions/<session-id>.npz
     codings/<session-id>/<set-id>/<name>
+    codings/<session-id>/<set-id>.json   # {"state": "writing"} first, {"state": "published", "files"} last
     jobs/<job-id>/a/<attempt>/<name>     # the files of one attempt (staged: invisible by themselves)
     jobs/<job-id>/manifest.json          # {"attempt", "files": {name: size}}: written last, the publish
 
@@ -222,18 +223,46 @@ class S3Storage(Storage):
 
     # -- codings ----------------------------------------------------------------------------------------------
     def put_coding(self, session_id: str, set_id: str, folder: Path) -> str:
+        """The set's files, published as one: its manifest (``codings/<session>/<set>.json``) says "writing" before
+        the first file goes up and lists the files once the last one is up (one PUT), and readers go through it,
+        so a set is seen whole or not at all, also when the upload dies half-way."""
         files = sorted(folder.iterdir())
         for path in files:
             _check_name(path.name)
         key = f"codings/{_check_id(session_id)}/{_check_id(set_id)}"
+        self._put_json(self._key(f"{key}.json"), {"state": "writing"}, "storing a coding")
         try:
+            sizes = {}
             for path in files:
                 self._upload(path, self._key(key, path.name), "storing a coding")
+                sizes[path.name] = path.stat().st_size
+            self._put_json(self._key(f"{key}.json"), {"state": "published", "files": sizes}, "storing a coding")
         except BaseException:
-            with contextlib.suppress(OSError):
-                self._delete_prefix(self._key(key) + "/")  # all files or none
+            with contextlib.suppress(OSError):  # all files or none (a "writing" manifest left behind lists none)
+                self._delete_prefix(self._key(key) + "/")
+                self.client.delete_object(Bucket=self.bucket, Key=self._key(f"{key}.json"))
             raise
         return key
+
+    def _put_json(self, key: str, value: dict[str, Any], what: str) -> None:
+        self._ensure_bucket()
+        with self._errors(what):
+            self.client.put_object(Bucket=self.bucket, Key=key, Body=json.dumps(value, sort_keys=True).encode(),
+                                   ContentType="application/json")  # fmt: skip
+
+    def _coding_manifest(self, prefix: str) -> dict[str, Any] | None:
+        from botocore.exceptions import ClientError
+
+        with self._errors("reading a coding's manifest"):
+            try:
+                body = self.client.get_object(Bucket=self.bucket, Key=prefix.rstrip("/") + ".json")["Body"]
+            except ClientError as exc:
+                if str(exc.response.get("Error", {}).get("Code")) in _MISSING_CODES:
+                    return None
+                raise
+            with body:
+                manifest = json.loads(body.read())
+        return manifest if isinstance(manifest, dict) else {"state": "damaged"}
 
     def _coding_prefix(self, key: str) -> str:
         parts = key.split("/")
@@ -242,14 +271,24 @@ class S3Storage(Storage):
         return self._key("codings", _check_id(parts[1]), _check_id(parts[2])) + "/"
 
     def coding_files(self, key: str) -> list[Path]:
-        """Local copies (in scratch) of a stored coding's files."""
+        """Local copies (in scratch) of a stored coding's files: the ones its manifest lists once published (none
+        while it is written or after a failed upload); sets stored before manifests existed, as listed."""
         prefix = self._coding_prefix(key)
         folder = self.scratch / "fetch" / uuid.uuid4().hex
-        names = [k[len(prefix):] for k in self._keys(prefix)]
+        manifest = self._coding_manifest(prefix)
+        if manifest is None:  # stored file by file by an older version
+            names = [k[len(prefix):] for k in self._keys(prefix)]
+        elif manifest.get("state") == "published" and isinstance(manifest.get("files"), dict):
+            names = [str(n) for n in manifest["files"]]
+        else:
+            names = []
         return sorted(self._download(prefix + n, folder / n, "fetching a coding") for n in names if _SAFE_NAME.fullmatch(n))
 
     def delete_coding(self, key: str) -> None:
-        self._delete_prefix(self._coding_prefix(key))
+        prefix = self._coding_prefix(key)
+        with self._errors("deleting a coding"):  # the manifest first: the set vanishes at once
+            self.client.delete_object(Bucket=self.bucket, Key=prefix.rstrip("/") + ".json")
+        self._delete_prefix(prefix)
 
     def delete_codings(self, session_id: str) -> None:
         self._delete_prefix(self._key("codings", _check_id(session_id)) + "/")
