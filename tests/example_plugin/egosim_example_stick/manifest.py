@@ -15,7 +15,7 @@ MANIFEST = Manifest(
         Option("pace", 0.0, "0 replays as fast as possible; > 0 waits so that each session second takes this many "
                "seconds (1.0: real time, e.g. for a live viewer)", unit="s/s", minimum=0.0, maximum=100.0),
         Option("face_touch_m", 0.06, "a wrist closer than this to the nose is annotated as a hand-to-face event",
-               unit="m", minimum=0.0, maximum=1.0),
+               unit="m", minimum=0.0, maximum=10.0),
         Option("hold_until", "", "a file path: the replay waits half-way until that file exists (tests stop a job "
                "mid-run with it, whatever the machine's speed); empty: no wait"),
     ),
