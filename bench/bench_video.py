@@ -161,10 +161,16 @@ def openpose_control(names, ref) -> dict:
         s = read_openpose(TRIAL / "pose" / f"cam0{i}_json", fps=60.0)
         s.timestamps = np.arange(s.n_frames)[None] / 60.0
         views.append(s)
-    session, _, _ = triangulate_videos(CALIBRATION, NAMES, sessions2d=views)
-    ours = session.positions  # the JSON frames are the TRC rows (no video frame shift)
-    err = np.stack([np.linalg.norm(ours[:, INDEX[k]] - ref[:, names.index(k)], axis=-1) for k in MATCHING], 1) * 1000
-    return {"median": float(np.nanmedian(err)), "p90": float(np.nanpercentile(err, 90))}
+    out = {}
+    for label, kw in (("as Pose2Sim (15 px, no sync, no repair)", {"max_reprojection_px": 15.0, "sync": "off",
+                                                                 "swap_repair": False}),
+                      ("video defaults (20 px, sync, repair)", {})):  # fmt: skip
+        session, _, _ = triangulate_videos(CALIBRATION, NAMES, sessions2d=views, **kw)
+        ours = session.positions  # the JSON frames are the TRC rows (no video frame shift)
+        err = np.stack([np.linalg.norm(ours[:, INDEX[k]] - ref[:, names.index(k)], axis=-1) for k in MATCHING],
+                       1) * 1000  # fmt: skip
+        out[label] = {"median": float(np.nanmedian(err)), "p90": float(np.nanpercentile(err, 90))}
+    return out
 
 
 def fmt(x, d=1):
@@ -213,9 +219,11 @@ def render(est_sets, tri_sets, syncs, control, seconds) -> str:
               "| camera | true offset (frames) | detected | how |", "|---|---|---|---|"]  # fmt: skip
     for cam, true, got, how in syncs:
         lines.append(f"| {cam} | {true:+d} | {got:+.0f} | {how} |")
-    lines += ["", f"Control: the same pipeline (sync, swap repair, triangulation) on the demo's OpenPose JSON gives "
-              f"median {control['median']:.3f} mm, p90 {control['p90']:.3f} mm against the TRC made from it — the "
-              "millimetres above are MediaPipe's keypoints against OpenPose's, not the triangulation.", "",
+    lines += ["", "Control: the same code on the demo's OpenPose JSON, against the TRC Pose2Sim made from it: "
+              + "; ".join(f"{k}: median {v['median']:.3f} mm, p90 {v['p90']:.3f} mm" for k, v in control.items())
+              + ". With Pose2Sim's settings the TRC is reproduced, so the millimetres above are MediaPipe's keypoints "
+              "against OpenPose's, not the triangulation; the video defaults move a few OpenPose points (a wider "
+              "exclusion threshold keeps views Pose2Sim dropped, and the repair relabels 1-2 frames).", "",
               "Targets (issue #16): median ≤ 30 mm, p90 ≤ 60 mm, no swapped frame left; ≤ 40 ms/frame/camera for "
               "estimation, ≤ 5 ms/frame triangulation.", END]  # fmt: skip
     return "\n".join(lines) + "\n"

@@ -9,8 +9,8 @@ of the triangulation towards the mirror image. Repair, with no reference and no 
    triangulation depends on its own keypoints only, so each group is decided on its own. (The face on its own —
    two pairs, often half hidden — made noisy decisions: it goes with the arms.)
 2. Per frame and group, every pattern of at most ⌊C/2⌋ swapped cameras is tried (C = cameras seeing the group);
-   each pattern's cost is the mean, over the group's keypoints, of the multi-view reprojection error (DLT over all
-   cameras, no exclusion; each observation capped at `CAP_PX`). A pattern replaces "no swap" only when it lowers the
+   each pattern's cost is the mean, over the group's keypoints, of the multi-view reprojection error (weighted DLT
+   over all cameras on undistorted pixels, no exclusion; each observation capped at `CAP_PX`). A pattern replaces "no swap" only when it lowers the
    cost by `MIN_GAIN` (relative) and `MIN_GAIN_PX` (absolute).
 3. Swapping more than half the cameras is never tried: relabelling the majority would mirror the person. Two
    complementary patterns (C = 4: cam1+cam2 or cam3+cam4) fit equally well; the tie is broken by the body's
@@ -87,16 +87,39 @@ def swap_group(pixels: np.ndarray, confidence: np.ndarray, mask: np.ndarray, gro
     return px, cf
 
 
-def _cost(pixels, confidence, cameras, cols, min_confidence):
-    """Per frame: mean over the keypoints `cols` of the mean-over-cameras reprojection error (no exclusion)."""
-    tri = triangulate_detailed(pixels[:, :, cols], confidence[:, :, cols], cameras, min_confidence=min_confidence,
-                               max_reprojection_px=1e12)  # fmt: skip
-    err = np.where(tri.observed, np.minimum(np.nan_to_num(tri.camera_errors, nan=CAP_PX, posinf=CAP_PX), CAP_PX), 0.0)
-    n = tri.observed.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        per_kp = np.where(n >= 2, err.sum(axis=0) / np.maximum(n, 1), np.nan)  # (T, k)
-        cost = np.nanmean(np.where(np.isfinite(per_kp), per_kp, np.nan), axis=1) if per_kp.size else per_kp
-    return cost, tri.points3d
+def _ideal_all(pixels: np.ndarray, confidence: np.ndarray, cameras, min_confidence: float):
+    """Undistorted pixels (C, T, K, 2) and DLT weights (C, T, K) (0 where unseen), computed once."""
+    ideal = np.stack([cam.undistort_pixels(np.nan_to_num(pixels[c].reshape(-1, 2))).reshape(pixels[c].shape)
+                      for c, cam in enumerate(cameras)])  # fmt: skip
+    seen = np.isfinite(pixels).all(-1) & (confidence >= min_confidence) & (confidence > 0)
+    return ideal, np.where(seen, confidence, 0.0)
+
+
+def _cost_ideal(ideal, weights, projections, cols):
+    """Per frame: mean over keypoints `cols` of the mean-over-cameras reprojection error in undistorted pixels
+    (weighted DLT over every camera that saw the point, no exclusion; each observation capped at CAP_PX), and the
+    points (T, k, 3). The 4x4 normal matrix's smallest eigenvector: a cost, where AᵀA's precision is plenty."""
+    x = ideal[:, :, cols]  # (C, T, k, 2)
+    w = weights[:, :, cols]  # (C, T, k)
+    p = projections[:, None, None]  # (C, 1, 1, 3, 4)
+    rows_u = (x[..., 0, None] * p[..., 2, :] - p[..., 0, :]) * w[..., None]
+    rows_v = (x[..., 1, None] * p[..., 2, :] - p[..., 1, :]) * w[..., None]
+    normal = np.einsum("ctki,ctkj->tkij", rows_u, rows_u) + np.einsum("ctki,ctkj->tkij", rows_v, rows_v)
+    n_seen = (w > 0).sum(axis=0)  # (T, k)
+    normal[n_seen < 2] = np.eye(4)
+    h = np.linalg.eigh(normal)[1][..., 0]  # (T, k, 4)
+    proj = np.einsum("cij,tkj->ctki", projections, h)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = proj[..., :2] / proj[..., 2:]
+        err = np.minimum(np.nan_to_num(np.linalg.norm(uv - x, axis=-1), nan=CAP_PX, posinf=CAP_PX), CAP_PX)
+        err = np.where(w > 0, err, 0.0)
+        per_kp = np.where(n_seen >= 2, err.sum(axis=0) / np.maximum(n_seen, 1), np.nan)
+        finite = np.isfinite(per_kp)
+        cost = np.where(finite.any(axis=1), np.where(finite, per_kp, 0.0).sum(axis=1) / np.maximum(finite.sum(axis=1), 1),
+                        np.nan)  # fmt: skip
+        points = h[..., :3] / h[..., 3:]
+    points[n_seen < 2] = np.nan
+    return cost, points
 
 
 def _handedness(points: np.ndarray, anchors: np.ndarray, group: str) -> np.ndarray:
@@ -128,15 +151,19 @@ def repair_swaps(pixels: np.ndarray, confidence: np.ndarray, cameras, *, min_con
                                    min_confidence=min_confidence).points3d  # fmt: skip
     px, cf = pixels.copy(), confidence.copy()
     patterns = [()] + [s for k in range(1, n_cams // 2 + 1) for s in itertools.combinations(range(n_cams), k)]
+    ideal, weights = _ideal_all(pixels, confidence, cameras, min_confidence)
+    projections = np.stack([cam.P for cam in cameras])
     for g, group in enumerate(groups):
         right, left = _columns(group)
         cols = right + left
         costs, hands = [], []
         for pattern in patterns:
-            mask = np.zeros((n_cams, n_frames), dtype=bool)
-            mask[list(pattern)] = True
-            p2, c2 = swap_group(pixels, confidence, mask, group) if pattern else (pixels, confidence)
-            cost, pts = _cost(p2, c2, cameras, cols, min_confidence)
+            i2, w2 = ideal, weights
+            if pattern:
+                mask = np.zeros((n_cams, n_frames), dtype=bool)
+                mask[list(pattern)] = True
+                i2, w2 = swap_group(ideal, weights, mask, group)
+            cost, pts = _cost_ideal(i2, w2, projections, cols)
             costs.append(cost)
             hands.append(_handedness(pts, anchors, group))
         costs_a = np.array(costs)  # (P, T)
