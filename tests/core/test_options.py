@@ -191,3 +191,34 @@ def test_cli_lists_a_plugins_options(stick_plugin, capsys):
     assert schema == json.loads(json.dumps(registry.get(stick_plugin).manifest.options_schema()))
     assert main(["plugins", "--options", "no-such-plugin"]) == 2
     assert "unknown embodiment 'no-such-plugin'" in capsys.readouterr().err
+
+
+SAMPLES = (-1, 0, 0.5, 1, 3, 5, 7.5, 11, 2049, -100.5, "auto", "off", "none", "left", "", None, True, False, [1], {"a": 1})
+
+
+OLD = Manifest(name="old", version="1", runtime="m:C", default_options={
+    "a": 1.0, "n": 3, "b": True, "s": "x", "auto": "auto", "free": None, "items": [1], "table": {"k": 1}})
+
+
+@pytest.mark.parametrize("name", ["declared", "defaults-only", *(p.name for p in registry.discover() if p.manifest)])
+def test_the_published_schema_says_what_the_validator_does(name):
+    """A real JSON Schema validator (2020-12) agrees with egosim's on every sample value of every option: the
+    schema in GET /plugins and the OpenAPI document is the truth about what a job accepts."""
+    from jsonschema import Draft202012Validator
+
+    manifest = {"declared": DECLARED, "defaults-only": OLD}.get(name) or next(
+        p.manifest for p in registry.discover() if p.name == name)
+    schema = manifest.options_schema()
+    Draft202012Validator.check_schema(schema)
+    validator = Draft202012Validator(schema)
+    assert validator.is_valid(manifest.default_options)
+    for name in schema["properties"]:
+        for value in SAMPLES:
+            try:
+                manifest.resolve_options({name: value})
+            except InputError:
+                ours = False
+            else:
+                ours = True
+            assert validator.is_valid({name: value}) == ours, (name, value)
+    assert not validator.is_valid({"no_such_option": 1})
