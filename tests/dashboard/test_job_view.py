@@ -69,8 +69,8 @@ def test_every_plot_draws_the_jobs_data(served, page, mimo_job):
     # units on every axis (uPlot draws the labels on the canvas; these are the labels it drew)
     axis_labels = page.eval("Object.values(window.egosimView.plots).flatMap(p => p.u.axes.map(a => a.label))")
     assert all(label for label in axis_labels)
-    assert "session time (s)" in axis_labels and "Mean keypoint position error (mm)" in axis_labels
-    assert "Head linear acceleration (m/s²)" in axis_labels and "Joint angles (deg)" in axis_labels
+    assert {"session time (s)", "error (mm)", "acc. (m/s²)", "gyro (rad/s)", "angle (deg)",
+            "location", "keypoint", "hand", "limit sensor"} <= set(axis_labels)
 
     # rasters: one cell per recorded value, the detected episodes outlined on their rows
     touch = series["touch_locations"]

@@ -46,9 +46,10 @@ def channels(path: str | os.PathLike[str]) -> dict[str, ChannelInfo]:
 
 
 def messages(path: str | os.PathLike[str], topics: Sequence[str], start_ns: int | None = None,
-             stop_ns: int | None = None) -> Iterator[tuple[str, int, dict[str, Any]]]:
+             stop_ns: int | None = None, in_time_order: bool = True) -> Iterator[tuple[str, int, dict[str, Any]]]:
     """(topic, log time ns, message as plain data) for `topics`, log times in [start_ns, stop_ns), in log-time
-    order."""
+    order, or in the file's order with `in_time_order=False` (the reader's merge of chunks by log time costs
+    more than decoding the messages; a writer's messages on one topic are in time order either way)."""
     decoders: dict[int, Any] = {}
     window: dict[str, int] = {}
     if start_ns is not None:
@@ -57,7 +58,7 @@ def messages(path: str | os.PathLike[str], topics: Sequence[str], start_ns: int 
         window["ending_before"] = int(stop_ns)
     with open(path, "rb") as fh:
         reader = make_reader(fh)
-        for schema, channel, message in reader.iter_messages(topics=list(topics), log_time_order=True, **window):
+        for schema, channel, message in reader.iter_messages(topics=list(topics), log_time_order=in_time_order, **window):
             if channel.message_encoding == "json":
                 yield channel.topic, int(message.log_time), json.loads(message.data)
                 continue

@@ -7,7 +7,9 @@ index. The API routes (`egosim.api.routes.views`) only slice, decimate and encod
 from __future__ import annotations
 
 import io
+import json
 import math
+import os
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -73,10 +75,18 @@ class JobView:
 
 
 # -- building -------------------------------------------------------------------------------------------------
+_NAN3 = [np.nan, np.nan, np.nan]
+
+
 def _points(message: Mapping[str, Any], names: Sequence[str]) -> np.ndarray:
-    out = np.full((len(names), 3), np.nan)
     got = message.get("names") or []
     pts = message.get("points") or []
+    if got == names and len(pts) == len(names):  # the usual case: the same names in the same order
+        try:
+            return np.array([_NAN3 if p is None else p for p in pts], dtype=np.float64)[:, :3]
+        except (TypeError, ValueError):
+            pass  # points as {x, y, z}, or ragged: the slow way below
+    out = np.full((len(names), 3), np.nan)
     index = {n: i for i, n in enumerate(got)}
     for k, name in enumerate(names):
         i = index.get(name)
@@ -95,7 +105,10 @@ def _joint_rows(message: Mapping[str, Any]) -> tuple[list[str], list[float | Non
 
 
 def _floats(values: Sequence[Any]) -> np.ndarray:
-    return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+    try:
+        return np.array(values, dtype=np.float64)  # None → nan
+    except (TypeError, ValueError):
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
 
 
 def _frame_index(times_ns: np.ndarray, t_ns: int) -> int:
@@ -126,9 +139,7 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
         raise StreamsUnreadable(f"streams.mcap has no {KEYPOINTS_IN} topic: the job view needs the input keypoints")
     wanted = [t for t in (KEYPOINTS_IN, KEYPOINTS_OUT, JOINTS, LIMITS, IMU, TOUCH_TOTALS, CONTACT_STATE, REGARD_STATE,
                           TOUCH_EVENTS, REGARD_EVENTS, TOUCH_LOCATIONS) if t in info]  # /tf: on demand (load_bodies)
-    times: list[int] = []
     names: list[str] = []
-    inputs: list[np.ndarray] = []
     outputs: dict[int, np.ndarray] = {}
     joint_names: list[str] = []
     joint_rows: dict[int, np.ndarray] = {}
@@ -140,18 +151,10 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
     regard: dict[int, dict[str, float]] = {}
     located: dict[int, dict[str, float]] = {}
     episodes: list[dict[str, Any]] = []
-    pending: list[tuple[str, int, dict[str, Any]]] = []  # messages logged before their frame's input keypoints
+    pending: list[tuple[str, int, dict[str, Any]]] = []  # every other message, placed once the frames are known
 
-    def frame_of(t_ns: int) -> int | None:
-        if times and times[-1] == t_ns:
-            return len(times) - 1
-        return None
-
-    def place(topic: str, t_ns: int, m: dict[str, Any]) -> None:
+    def place(topic: str, t_ns: int, m: dict[str, Any], i: int) -> None:
         nonlocal joint_names, limit_names
-        i = frame_of(t_ns)
-        if i is None:
-            i = _frame_index(np.asarray(times), t_ns) if times else 0
         if topic == KEYPOINTS_OUT:
             outputs[i] = _points(m, names)
         elif topic == JOINTS:
@@ -187,22 +190,22 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
             episodes.append({k: m.get(k) for k in ("kind", "limb", "onset_s", "offset_s", "duration_s", "location",
                                                    "locations", "region")})
 
-    for topic, t_ns, m in messages(path, wanted):
+    keyed: list[tuple[int, np.ndarray]] = []
+    for topic, t_ns, m in messages(path, wanted, in_time_order=False):
         if topic == KEYPOINTS_IN:
             if not names:
                 names = list(m.get("names") or [])
-            times.append(t_ns)
-            inputs.append(_points(m, names))
-            while pending:
-                place(*pending.pop(0))
-        elif topic in (TOUCH_EVENTS, REGARD_EVENTS) or times:
-            place(topic, t_ns, m)
+            keyed.append((t_ns, _points(m, names)))
         else:
             pending.append((topic, t_ns, m))
-    for item in pending:
-        place(*item)
-    if not times:
+    if not keyed:
         raise StreamsUnreadable(f"streams.mcap has no messages on {KEYPOINTS_IN}")
+    keyed.sort(key=lambda row: row[0])
+    times = [t for t, _ in keyed]
+    inputs = [p for _, p in keyed]
+    frame_times = np.asarray(times, dtype=np.int64)
+    for topic, t_ns, m in pending:  # each message on the frame nearest its log time
+        place(topic, t_ns, m, _frame_index(frame_times, t_ns))
 
     n = len(times)
     times_s = np.asarray(times, dtype=np.float64) / 1e9
@@ -293,7 +296,7 @@ def load_bodies(view: JobView) -> JobView:
         bodies: list[str] = []
         parents: list[str] = []
         points = None
-        for _topic, t_ns, m in messages(view.path, [TF]):
+        for _topic, t_ns, m in messages(view.path, [TF], in_time_order=False):
             transforms = m.get("transforms") or []
             child = [tr.get("child_frame_id", "") for tr in transforms]
             if points is None:
@@ -433,8 +436,6 @@ def _image_message(view: JobView, topic: str, frame: int) -> tuple[dict[str, Any
         reader = make_reader(fh)
         for schema, channel, message in reader.iter_messages(topics=[topic], ending_at=t_ns, reverse=True):
             if channel.message_encoding == "json":
-                import json
-
                 data = json.loads(message.data)
             else:
                 data = proto_dict(_protobuf_decoder(channel, schema)(message.data))
@@ -479,8 +480,45 @@ def png(rgb: np.ndarray) -> bytes:
 
 
 # -- cache ------------------------------------------------------------------------------------------------------
+#: bump when what `save_view` writes changes: older files are then rebuilt
+VIEW_FORMAT = 1
+#: persisted views kept on disk (the oldest go first)
+KEEP_ON_DISK = 64
+
+
+def save_view(view: JobView, path: Path) -> None:
+    """The view's arrays and facts in one compressed .npz (written to a temporary name, then renamed)."""
+    facts = {"format": VIEW_FORMAT, "names": view.names, "episodes": view.episodes, "topics": view.topics,
+             "image_topics": view.image_topics, "thresholds": view.thresholds,
+             "series": [s.meta() for s in view.series.values()]}
+    arrays = {"times_s": view.times_s, "input_points": view.input_points, "embodiment_points": view.embodiment_points,
+              "flagged": view.flagged, **{f"series.{k}": s.values for k, s in view.series.items()}}
+    tmp = path.with_name(f".{path.name}.{threading.get_ident()}.part")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, facts=np.array(json.dumps(facts)), **arrays)
+    os.replace(tmp, path)
+
+
+def load_view(path: Path, mcap: Path) -> JobView | None:
+    """A view `save_view` wrote, or None when it is missing, unreadable or of another format."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            facts = json.loads(str(data["facts"]))
+            if facts.get("format") != VIEW_FORMAT:
+                return None
+            series = {m["name"]: Series(m["name"], m["label"], m["unit"], m["columns"], data[f"series.{m['name']}"],
+                                        m["kind"]) for m in facts["series"]}
+            return JobView(times_s=data["times_s"], names=facts["names"], input_points=data["input_points"],
+                           embodiment_points=data["embodiment_points"], series=series, flagged=data["flagged"],
+                           episodes=facts["episodes"], topics=facts["topics"], image_topics=facts["image_topics"],
+                           thresholds=facts["thresholds"], path=mcap)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 class ViewCache:
-    """The last few jobs' views, built once per (job, file version) even when requests race."""
+    """The last few jobs' views in memory, built once per (job, file version) even when requests race; with a
+    folder, also kept on disk, so a restarted server (or another API process) does not build them again."""
 
     def __init__(self, size: int = 4) -> None:
         self.size = size
@@ -488,7 +526,8 @@ class ViewCache:
         self._locks: dict[tuple[str, str], threading.Lock] = {}
         self._lock = threading.Lock()
 
-    def get(self, key: tuple[str, str], path: Path, report: Mapping[str, Any] | None) -> JobView:
+    def get(self, key: tuple[str, str], path: Path, report: Mapping[str, Any] | None,
+            folder: Path | None = None) -> JobView:
         with self._lock:
             if key in self._views:
                 self._views.move_to_end(key)
@@ -498,13 +537,29 @@ class ViewCache:
             with self._lock:
                 if key in self._views:
                     return self._views[key]
-            view = build_view(path, report)
+            stored = folder / f"{key[0]}-{key[1][:16]}.view.npz" if folder is not None else None
+            view = load_view(stored, path) if stored is not None and stored.is_file() else None
+            if view is None:
+                view = build_view(path, report)
+                if stored is not None:
+                    try:
+                        folder.mkdir(parents=True, exist_ok=True)
+                        save_view(view, stored)
+                        _trim(folder)
+                    except OSError:
+                        pass  # a read-only or full disk: the view still works from memory
             with self._lock:
                 self._views[key] = view
                 while len(self._views) > self.size:
                     old, _ = self._views.popitem(last=False)
                     self._locks.pop(old, None)
             return view
+
+
+def _trim(folder: Path) -> None:
+    files = sorted(folder.glob("*.view.npz"), key=lambda p: p.stat().st_mtime)
+    for old in files[:-KEEP_ON_DISK]:
+        old.unlink(missing_ok=True)
 
 
 CACHE = ViewCache()

@@ -97,12 +97,17 @@ class SkeletonOut(BaseModel):
     body_points: list[list[list[float | None]]] | None = None
 
 
+def _cache_dir(ctx: ContextDep) -> Path:
+    """Where built views (and streams fetched from an object store) are kept: <data_dir>/cache/views."""
+    return Path(ctx.settings.data_dir) / "cache" / "views"
+
+
 def _streams_path(ctx: ContextDep, job: Job, record: Artifact) -> Path:
     """A local file of the job's streams: the artifact itself, or a copy fetched once from the object store."""
     local = ctx.storage.local_artifact(job.id, record.name)
     if local is not None:
         return local
-    folder = Path(ctx.settings.data_dir) / "cache" / "views"
+    folder = _cache_dir(ctx)
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{job.id}-{record.sha256[:16]}.mcap"
     if not target.is_file():
@@ -128,7 +133,7 @@ def job_view(db: DbDep, ctx: ContextDep, lab_id: str, job_id: str) -> tuple[Job,
         raise HTTPException(status_code=404, detail=f"job {job.id} wrote no {STREAMS}: there is nothing to plot")
     try:
         path = _streams_path(ctx, job, record)
-        return job, CACHE.get((job.id, record.sha256), path, job.report)
+        return job, CACHE.get((job.id, record.sha256), path, job.report, _cache_dir(ctx))
     except StorageUnavailable as exc:
         raise HTTPException(status_code=503, detail=f"artifact storage unavailable: {exc}",
                             headers={"Retry-After": "5"}) from exc

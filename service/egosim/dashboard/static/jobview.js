@@ -169,7 +169,7 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
     const { target } = plotCard("position_error", "Position error per frame",
       `Mean distance between the input keypoints and the embodiment's (mm). Shaded: ${view.flagged.frames} flagged ` +
       `frame${view.flagged.frames === 1 ? "" : "s"}${thresholds.length ? `; dashed: the flag threshold (${num(thresholds[0], 1)} mm)` : ""}.`);
-    plots.position_error = linePlot(target, { ...err, width: width(), bands: flaggedBands, thresholds, onSeek,
+    plots.position_error = linePlot(target, { ...err, axis: "error", width: width(), bands: flaggedBands, thresholds, onSeek,
       colors: [INPUT_COLOR] });
     target.dataset.flagged = String(view.flagged.frames);
     times.first_paint_ms = performance.now() - started;
@@ -196,7 +196,7 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
     const { target, card } = plotCard("keypoint_error", "Position error per keypoint", "Each keypoint's error over time (mm); brighter is larger.");
     jobs.push(fetchSeries("keypoint_error").then((s) => {
     plots.keypoint_error = rasterPlot(target, { t: s.t, rows: s.columns, values: s.values, unit: s.unit,
-      label: "keypoint", width: width(), onSeek, rowHeight: 11 });
+      label: "keypoint", width: width(), onSeek, rowHeight: 12 });
     card.querySelector("h3").append(" ", colourBar(plots.keypoint_error.scaleText));
   }));
   }
@@ -225,7 +225,7 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
       if (!ctx.isCurrent()) return;
       plots.joint_angles?.u.destroy();
       target.replaceChildren();
-      plots.joint_angles = linePlot(target, { ...s, columns: s.columns.map((c) => c.replace(/^robot:/, "")),
+      plots.joint_angles = linePlot(target, { ...s, axis: "angle", columns: s.columns.map((c) => c.replace(/^robot:/, "")),
         width: width(), onSeek });
       if (limits) {
         const rows = chosen.filter((n) => limits.columns.includes(n));
@@ -251,8 +251,8 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
     const second = h("div", { class: "plot", id: "plot-vestibular_gyro" });
     target.after(second);
     jobs.push(Promise.all([fetchSeries("vestibular_acc"), fetchSeries("vestibular_gyro")]).then(([acc, gyro]) => {
-    plots.vestibular_acc = linePlot(target, { ...acc, width: width(), onSeek, height: 160 });
-    plots.vestibular_gyro = linePlot(second, { ...gyro, width: width(), onSeek, height: 160 });
+    plots.vestibular_acc = linePlot(target, { ...acc, axis: "acc.", width: width(), onSeek, height: 180 });
+    plots.vestibular_gyro = linePlot(second, { ...gyro, axis: "gyro", width: width(), onSeek, height: 180 });
   }));
   }
 
@@ -271,7 +271,7 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
       card.append(h("p", { class: "hint" }, "Every contact on the skin per location (N), the mattress's support included:"), all);
       jobs.push(fetchSeries("touch_all_locations").then((s) => {
         plots.touch_all_locations = rasterPlot(all, { t: s.t, rows: s.columns, values: s.values, unit: s.unit,
-          label: "location", width: width(), onSeek, rowHeight: 10 });
+          label: "location", width: width(), onSeek, rowHeight: 12 });
         all.previousSibling.append(" ", colourBar(plots.touch_all_locations.scaleText));
       }));
     }

@@ -50,14 +50,14 @@ function finish(u, el, opts) {
   };
 }
 
-export function linePlot(el, { t, columns, values, unit, label, colors = OKABE_ITO, width, height = 180, range,
+export function linePlot(el, { t, columns, values, unit, label, axis, colors = OKABE_ITO, width, height = 180, range,
   bands = [], thresholds = [], onSeek }) {
   const drawn = { points: 0, bands: bands.length };
   const opts = {
     width, height, legend: { show: true, live: true },
     cursor: { sync: { key: SYNC }, drag: { x: false, y: false }, points: { show: false } },
     scales: { x: { time: false, range: opts_range(t) }, y: range ? { range } : { auto: true } },
-    axes: axes(`${label} (${unit})`),
+    axes: axes(`${axis || label} (${unit})`),
     series: [
       { label: "t (s)", value: (u, v) => v == null ? "–" : v.toFixed(2) },
       ...columns.map((name, k) => ({
@@ -106,8 +106,8 @@ function opts_range(t) {
 // rows × time: values[row][i] (null: nothing); colour by value / vmax (viridis), or one colour for states.
 // `spans`: [{row, from, to}] outlined on their row (episodes).
 export function rasterPlot(el, { t, rows, values, unit, label, width, vmax, state = false, spans = [], onSeek,
-  rowHeight = 14 }) {
-  const height = Math.max(90, rows.length * rowHeight + 56);
+  rowHeight = 16 }) {
+  const height = Math.max(120, rows.length * Math.max(rowHeight, rows.length <= 4 ? 24 : 0) + 60);
   const max = vmax ?? Math.max(1e-9, ...values.flat().filter((v) => v != null && Number.isFinite(v)));
   const drawn = { cells: 0, spans: 0, vmax: max };
   const step = t.length > 1 ? (t[t.length - 1] - t[0]) / (t.length - 1) : 1;
