@@ -264,6 +264,7 @@ class StreamFilter:
         self.v = np.zeros_like(self.c)
         self.a = np.zeros_like(self.c)
         self._path: list[np.ndarray] | None = None  # the checked stopping path from the current state
+        self._known: tuple[np.ndarray, float] | None = None  # the last pose whose clearance was computed
         self.collision_fallbacks = 0
         self.jerk_exceeded = 0
         self.min_clearance = np.inf
@@ -299,21 +300,24 @@ class StreamFilter:
         return path
 
     def _path_is_clear(self, path: list[np.ndarray]) -> bool:
-        """Every state at least `clearance` from the body; states the Lipschitz bound proves clear are skipped."""
-        ref, ref_d = path[0], self._clearance(path[0])
-        if ref_d < self.clearance:
-            return False
-        lowest = ref_d
-        for state in path[1:]:
+        """Every state at least `clearance` from the body; states the Lipschitz bound proves clear are skipped.
+        The bound holds from any pose whose clearance was computed, so the last one computed (`_known`, carried
+        from sample to sample) serves until the motion since then could have used up its margin."""
+        lowest = np.inf
+        if self._known is None:
+            self._known = (path[0], self._clearance(path[0]))
+        ref, ref_d = self._known
+        for state in path:
             # No surface point moves farther than lever_i per radian of joint i (`SelfCollision.levers`).
             bound = ref_d - float(self.collision.levers @ np.abs(np.deg2rad(state - ref)))
             if bound >= self.clearance:
                 continue
             ref, ref_d = state, self._clearance(state)
+            self._known = (ref, ref_d)
             if ref_d < self.clearance:
                 return False
             lowest = min(lowest, ref_d)
-        self.min_clearance = min(self.min_clearance, lowest)  # of the samples that may be emitted
+        self.min_clearance = min(self.min_clearance, lowest)  # of the samples checked exactly that may be emitted
         return True
 
     def step(self, target: np.ndarray, speed_cap: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
