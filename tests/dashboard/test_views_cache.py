@@ -46,3 +46,30 @@ def test_old_formats_are_not_read(mimo_job, tmp_path, monkeypatch):
     assert views.load_view(stored, files / "streams.mcap") is not None
     monkeypatch.setattr(views, "VIEW_FORMAT", views.VIEW_FORMAT + 1)
     assert views.load_view(stored, files / "streams.mcap") is None
+
+
+def test_kept_views_of_deleted_jobs_are_removed(served, mimo_job):
+    from pathlib import Path
+
+    from egosim.api.routes.views import prune_cache
+    from sqlalchemy import create_engine
+    from sqlalchemy.orm import Session
+
+    job_id, _ = mimo_job
+    with served.client() as api:
+        assert api.get(f"/api/v1/jobs/{job_id}/view").status_code == 200
+    data_dir = Path(served.env["EGOSIM_DATA_DIR"])
+    folder = data_dir / "cache" / "views"
+    ours = list(folder.glob(f"{job_id}-*.view.npz"))
+    assert len(ours) == 1
+    orphan = folder / f"{'f' * 32}-{'0' * 16}.view.npz"  # a job that is gone
+    orphan.write_bytes(b"x")
+    other = folder / "notes.txt"  # not ours to judge
+    other.write_text("x")
+    engine = create_engine(f"sqlite:///{data_dir / 'egosim.sqlite3'}")
+    try:
+        with Session(engine) as db:
+            assert prune_cache(db, folder) == 1
+    finally:
+        engine.dispose()
+    assert not orphan.exists() and ours[0].exists() and other.exists()

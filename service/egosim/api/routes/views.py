@@ -5,7 +5,9 @@ job's own streams.mcap and report (egosim.dashboard.views), lab-isolated like ev
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -13,6 +15,7 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi import Path as PathParam
 from fastapi.responses import Response
 from pydantic import BaseModel, Field
+from sqlalchemy import select
 
 from egosim.api.deps import ContextDep, DbDep, LabDep
 from egosim.api.routes.jobs import owned_job
@@ -123,6 +126,25 @@ def _streams_path(ctx: ContextDep, job: Job, record: Artifact) -> Path:
     return target
 
 
+_PRUNE_EVERY_S = 600.0
+_KEPT = re.compile(r"[0-9a-f]{32}-[0-9a-f]{16}\.(view\.npz|mcap)")
+_pruned = {"at": -_PRUNE_EVERY_S}
+
+
+def prune_cache(db: DbDep, folder: Path) -> int:
+    """Remove kept views and fetched streams of jobs that no longer exist (a deleted session takes its jobs with
+    it: what was drawn from them must go too). Returns how many files went."""
+    kept = [p for p in folder.glob("*-*") if _KEPT.fullmatch(p.name) and p.is_file()] if folder.is_dir() else []
+    if not kept:
+        return 0
+    ids = {p.name[:32] for p in kept}
+    alive = set(db.scalars(select(Job.id).where(Job.id.in_(sorted(ids)))).all())
+    gone = [p for p in kept if p.name[:32] not in alive]
+    for path in gone:
+        path.unlink(missing_ok=True)
+    return len(gone)
+
+
 def job_view(db: DbDep, ctx: ContextDep, lab_id: str, job_id: str) -> tuple[Job, JobView]:
     job = owned_job(db, lab_id, job_id)
     if job.status != "succeeded":
@@ -131,6 +153,10 @@ def job_view(db: DbDep, ctx: ContextDep, lab_id: str, job_id: str) -> tuple[Job,
     record = db.get(Artifact, (job.id, STREAMS))
     if record is None:
         raise HTTPException(status_code=404, detail=f"job {job.id} wrote no {STREAMS}: there is nothing to plot")
+    now = time.monotonic()
+    if now - _pruned["at"] > _PRUNE_EVERY_S:  # at most every 10 minutes per process
+        _pruned["at"] = now
+        prune_cache(db, _cache_dir(ctx))
     try:
         path = _streams_path(ctx, job, record)
         return job, CACHE.get((job.id, record.sha256), path, job.report, _cache_dir(ctx))
