@@ -85,11 +85,14 @@ def read_csv(
     dims = 3 if all("z" in points[n] for n in complete) else 2
     needed = [i for n in complete for i in points[n].values()] + ([time_col] if time_col is not None else [])
     data = parse_rows(lines[1:], delim, len(columns), name, usecols=needed)
+    del lines  # the text, as str objects, is as large as the file: not kept while the arrays are built (#19)
     values = np.stack([data[:, [points[n][a] for a in "xyz"[:dims]]] for n in complete], axis=1)
     conf = np.stack([data[:, points[n]["c"]] if "c" in points[n] else np.ones(len(data)) for n in complete], axis=1)
+    times = data[:, time_col].copy() if time_col is not None else None
+    del data
     notes: list[str] = []
     pos, c = _map(complete, values, conf, skeleton, marker_map, notes)
-    times = data[:, time_col] if time_col is not None else None
+    del values, conf
     if dims == 2:
         rate = resolve_fps(fps, None, times, DEFAULT_VIDEO_FPS, notes)
         return session2d(pos, c, fps=rate, fmt="csv", path=path, notes=notes)

@@ -27,13 +27,15 @@ def parse_rows(
     """Numeric rows -> (N, n_cols) float array; empty cells and short rows give NaN; blank rows are skipped.
     With `usecols`, only those columns are parsed (the others stay NaN)."""
     keep = range(n_cols) if usecols is None else sorted(set(usecols))
-    rows = []
+    # filled in place: 8 bytes a value (a list of Python float rows took 32, and then a copy; #19)
+    out = np.full((len(lines), n_cols), np.nan)
+    count = 0
     for number, line in enumerate(lines, start=1):
         fields = split(line, delim)
         if not any(fields):
             continue
         fields = (fields + [""] * n_cols)[:n_cols]
-        row = [np.nan] * n_cols
+        row = out[count]
         try:
             for i in keep:
                 if fields[i]:
@@ -43,9 +45,9 @@ def parse_rows(
             raise InputError(
                 f"{what}: data row {number} has a non-numeric value {bad[:30]!r}; fix or trim the file"
             ) from None
-        rows.append(row)
-    check_frames(len(rows), what)
-    return np.asarray(rows, dtype=np.float64).reshape(len(rows), n_cols)
+        count += 1
+    check_frames(count, what)
+    return out[:count] if count < len(lines) else out
 
 
 def _is_float(text: str) -> bool:
