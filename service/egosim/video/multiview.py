@@ -277,6 +277,8 @@ def video_summary(report, details: dict[str, Any]) -> dict[str, Any]:
         "pose_cpu_ms_per_frame_per_camera": round(1000 * timings["pose_cpu_s"] / max(decoded, 1), 2),
         "triangulation_ms_per_frame": round(1000 * (timings["sync_s"] + timings["swap_repair_s"]
                                                     + timings["triangulate_s"]) / n, 3),  # fmt: skip
+        "triangulation_cpu_ms_per_frame": round(1000 * (timings["sync_cpu_s"] + timings["swap_repair_cpu_s"]
+                                                        + timings["triangulate_cpu_s"]) / n, 3),  # fmt: skip
         "cameras_with_video": cams,
     }
 
