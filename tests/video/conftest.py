@@ -22,6 +22,17 @@ def _offline(no_network):  # noqa: F811 - the imported fixture, used by name
     yield
 
 
+def offline_env() -> dict[str, str]:
+    """The environment for `egosim` subprocesses: every HTTP(S) request goes to a closed local port, so a model
+    download in the child fails too (the socket patch above only covers this process)."""
+    env = dict(os.environ)
+    for key in ("HTTP_PROXY", "HTTPS_PROXY", "http_proxy", "https_proxy", "ALL_PROXY", "all_proxy"):
+        env[key] = "http://127.0.0.1:9"
+    env.pop("NO_PROXY", None)
+    env.pop("no_proxy", None)
+    return env
+
+
 @pytest.fixture(scope="session")
 def demo_videos() -> list[Path]:
     return require_demo_videos()

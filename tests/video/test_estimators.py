@@ -80,3 +80,16 @@ def test_base_class_checks_options():
         Fixed({"b": 1})
     with Fixed() as f:
         assert f.process(np.zeros((2, 2, 3), np.uint8), 0.0) is None
+
+
+def test_network_is_blocked_here():
+    """The guard every video test runs under: a model download would fail, not pass unnoticed."""
+    import socket
+    import urllib.request
+
+    from egosim.testing.pose_conformance import NetworkBlocked
+
+    with pytest.raises(NetworkBlocked):
+        socket.create_connection(("127.0.0.1", 9))
+    with pytest.raises((NetworkBlocked, OSError)):
+        urllib.request.urlopen("http://storage.invalid/model.tflite", timeout=1)

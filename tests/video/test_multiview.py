@@ -16,7 +16,7 @@ from egosim.testing.services import egosim_command
 from egosim.video.multiview import parse_offsets, triangulate_videos
 from egosim.video.swaps import GROUPS
 
-from .conftest import CALIBRATION, write_video
+from .conftest import CALIBRATION, offline_env, write_video
 
 NAMES = ("cam01.mp4", "cam02.mp4", "cam03.mp4", "cam04.mp4")
 
@@ -133,7 +133,7 @@ def test_triangulate_command_on_videos(tmp_path, demo_videos, mediapipe_ready):
     out, report = tmp_path / "balancing.npz", tmp_path / "report.json"
     run = subprocess.run([*egosim_command(), "triangulate", "--calibration", str(CALIBRATION),
                           *map(str, demo_videos[:3]), "--max-frames", "20", "--max-offset-s", "0.05", "-o", str(out),
-                          "--report", str(report)], capture_output=True, text=True, timeout=600)  # fmt: skip
+                          "--report", str(report)], capture_output=True, text=True, timeout=600, env=offline_env())  # fmt: skip
     assert run.returncode == 0, run.stderr
     line = json.loads(run.stdout.strip().splitlines()[-1])
     assert line["frames"] == 20 and line["cameras"] == 3 and line["median_reprojection_px"] < 25
@@ -150,7 +150,7 @@ def test_triangulate_command_on_videos(tmp_path, demo_videos, mediapipe_ready):
 
 def _run(args):
     run = subprocess.run([*egosim_command(), "triangulate", *map(str, args)], capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
+                         timeout=300, env=offline_env())  # fmt: skip
     lines = [ln for ln in run.stderr.splitlines() if ln.strip()]
     return run.returncode, lines, run.stderr
 

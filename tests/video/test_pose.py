@@ -14,7 +14,7 @@ from egosim.keypoints import INDEX
 from egosim.testing.services import egosim_command
 from egosim.video.pose import estimate_video
 
-from .conftest import write_video
+from .conftest import offline_env, write_video
 
 LIMBS = ("RWrist", "LWrist", "RElbow", "LElbow", "RKnee", "LKnee", "RAnkle", "LAnkle", "RShoulder", "LShoulder")
 
@@ -53,7 +53,7 @@ def test_no_person_is_refused(tmp_path, mediapipe_ready):
 def test_pose_command(tmp_path, demo_videos, mediapipe_ready):
     out = tmp_path / "cam02.npz"
     run = subprocess.run([*egosim_command(), "pose", str(demo_videos[1]), "--max-frames", "4", "-o", str(out)],
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
+                         capture_output=True, text=True, timeout=300, env=offline_env())  # fmt: skip
     assert run.returncode == 0, run.stderr
     line = json.loads(run.stdout.strip().splitlines()[-1])
     assert line["frames"] == 4 and line["detected_frames"] == 4 and line["codec"] == "vp9"
@@ -80,7 +80,7 @@ def test_pose_command_bad_input(tmp_path, mediapipe_ready, make, message):
         write_video(path, [np.full((120, 160, 3), 80, dtype=np.uint8) for _ in range(3)])
         extra = ["--estimator", "openpose_xyz"]
     run = subprocess.run([*egosim_command(), "pose", str(path), *extra, "-o", str(tmp_path / "o.npz")],
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
+                         capture_output=True, text=True, timeout=300, env=offline_env())  # fmt: skip
     assert run.returncode == 2, run.stderr
     lines = [ln for ln in run.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in run.stderr
