@@ -171,3 +171,21 @@ def test_bad_video_inputs(tmp_path, mediapipe_ready):
         rc, lines, stderr = _run(["--calibration", CALIBRATION, *views, "-o", tmp_path / "x.npz"])
         assert rc == 2 and len(lines) == 1 and message in lines[0], (views, stderr)
         assert "Traceback" not in stderr
+
+
+def test_resample_by_presentation_times():
+    """A 30 fps camera on a 60 fps reference timeline: each of its frames serves the reference times within half
+    its frame interval; a dropped frame leaves a hole instead of shifting everything after it."""
+    from egosim.video.sync import resample
+
+    times = np.array([0.0, 1, 2, 4, 5]) / 30.0  # frame at 3/30 s dropped
+    pixels = np.arange(5, dtype=float)[:, None, None] * np.ones((5, 25, 2))
+    conf = np.ones((5, 25))
+    grid = np.arange(12) / 60.0
+    px, cf = resample(pixels, conf, times, grid, 30.0, 0.0)
+    got = [None if np.isnan(v) else int(v) for v in px[:, 0, 0]]
+    unambiguous = {0: 0, 2: 1, 4: 2, 5: 2, 6: None, 7: 3, 8: 3, 10: 4, 11: 4}  # (odd times are midway: either)
+    assert {k: got[k] for k in unambiguous} == unambiguous
+    assert cf[np.isnan(px[:, 0, 0])].max(initial=0.0) == 0.0
+    shifted, _ = resample(pixels, conf, times, grid, 30.0, 1 / 30.0)  # offset: one of its frames
+    assert int(shifted[0, 0, 0]) == 1
