@@ -237,6 +237,12 @@ def mattress_load(
 ) -> tuple[SupportLoad, np.ndarray]:
     """The mattress's load on the posed body (quasi-static) and the upward force on each geom (N, by geom id)."""
     idx = patches.reaching(d, height)
+    # only patches below the top press (`Mattress.pressure` is 0 above it): their heights first, with the same
+    # arithmetic as `world`, then the whole patches of those alone
+    geom = patches.geom[idx]
+    rot, p = d.geom_xmat[geom], patches.local_points[idx]
+    z = rot[:, 6] * p[:, 0] + rot[:, 7] * p[:, 1] + rot[:, 8] * p[:, 2] + d.geom_xpos[geom, 2]
+    idx = idx[z < height]
     points, normals, areas = patches.world(d, idx)
     load = support_load(points, normals, areas, height, mattress)
     per_geom = np.bincount(patches.geom[idx], weights=load.patch_forces, minlength=patches.m.ngeom)
