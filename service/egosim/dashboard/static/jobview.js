@@ -7,6 +7,7 @@ import { api, apiBlob } from "./api.js";
 import { h, num } from "./dom.js";
 import { colourBar, EMBODIMENT_COLOR, INPUT_COLOR, linePlot, OKABE_ITO, rasterPlot } from "./plots.js";
 import { createPlayback, webglAvailable } from "./playback3d.js";
+import { renderReview } from "./review.js";
 
 const MAX_POINTS = 1200;
 const DEFAULT_JOINTS = 6;
@@ -287,7 +288,10 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
   }));
   }
 
-  plotBox.append(episodeTable(view, seek, frameOf));
+  const reviewBox = h("div", { id: "review-box" });
+  plotBox.append(reviewBox);
+  jobs.push(renderReview(ctx, job, view, { seek, frameOf, currentTime: () => timeOf(state.frame) })
+    .then((section) => reviewBox.replaceChildren(section)));
 
   function seekMarks() { for (const p of Object.values(plots)) p.mark(timeOf(state.frame)); }
   const results = await Promise.allSettled(jobs);
@@ -301,27 +305,6 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
     clearTimeout(resizeTimer);
     resizeTimer = setTimeout(() => { if (ctx.isCurrent()) for (const p of Object.values(plots)) p.resize(width()); seekMarks(); }, 150);
   });
-}
-
-function episodeTable(view, seek, frameOf) {
-  const rows = view.episodes;
-  const section = h("section", { class: "card", id: "episodes", "aria-labelledby": "episodes-heading" },
-    h("h3", { id: "episodes-heading" }, `Detected episodes (${rows.length})`));
-  if (!rows.length) {
-    section.append(h("p", { class: "empty" }, "No self-touch or hand-regard episodes were detected."));
-    return section;
-  }
-  section.append(h("div", { class: "table-wrap" }, h("table", {},
-    h("caption", {}, "Self-touch and hand regard as the job detected them; Go shows the episode's first frame"),
-    h("thead", {}, h("tr", {}, ["Kind", "Limb", "Location", "Region", "Onset (s)", "Offset (s)", "Duration (s)", ""]
-      .map((c, k) => h("th", { scope: "col", class: k >= 4 && k < 7 ? "num" : "" }, c)))),
-    h("tbody", {}, rows.map((e) => h("tr", { "data-episode": e.kind },
-      h("td", {}, e.kind.replace("_", " ")), h("td", {}, e.limb || "–"), h("td", {}, e.location || "–"),
-      h("td", {}, (e.region || "–").replace("_", " ")), h("td", { class: "num" }, num(e.onset_s, 2)),
-      h("td", { class: "num" }, num(e.offset_s, 2)), h("td", { class: "num" }, num(e.duration_s, 2)),
-      h("td", {}, h("button", { type: "button", class: "secondary", "aria-label": `Go to the ${e.kind.replace("_", " ")} at ${num(e.onset_s, 2)} s`,
-        onclick: () => seek(frameOf(e.onset_s)) }, "Go"))))))));
-  return section;
 }
 
 export { OKABE_ITO };
