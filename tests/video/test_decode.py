@@ -36,9 +36,11 @@ def set_mp4_rotation(path, degrees_clockwise: int) -> None:
     path.write_bytes(bytes(data))
 
 
-@pytest.mark.parametrize(("name", "codec"), [("a.mp4", "libx264"), ("b.webm", "libvpx-vp9"), ("c.mkv", "libx264"),
-                                             ("d.avi", "mpeg4")])  # fmt: skip
-def test_containers_and_codecs(tmp_path, name, codec):
+@pytest.mark.parametrize(("name", "codec", "decoder"), [
+    ("a.mp4", "libx264", "h264"), ("b.webm", "libvpx-vp9", "vp9"), ("c.mkv", "libx264", "h264"),
+    ("d.avi", "mpeg4", "mpeg4"), ("e.mp4", "libx265", "hevc"), ("f.mkv", "libsvtav1", "av1"),
+])  # fmt: skip
+def test_containers_and_codecs(tmp_path, name, codec, decoder):
     frames = [pattern(i) for i in range(12)]
     path = write_video(tmp_path / name, frames, codec=codec, fps=25)
     with VideoReader(path) as video:
@@ -46,6 +48,7 @@ def test_containers_and_codecs(tmp_path, name, codec):
         info = video.info
     assert len(got) == 12
     assert (info.width, info.height, info.rotation) == (64, 48, 0)
+    assert decoder in info.codec  # e.g. "libdav1d" or "av1" for AV1
     assert info.fps == pytest.approx(25.0)
     times = np.array([t for _, t in got])
     np.testing.assert_allclose(times - times[0], np.arange(12) / 25.0, atol=1e-3)
