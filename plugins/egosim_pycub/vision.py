@@ -144,6 +144,11 @@ class FrustumCuller:
 
     def link_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """(L, 3) positions and (L, 3, 3) rotations of the culled links' URDF frames, world."""
+        pos, quat = self.link_poses()
+        return pos, _quat_matrices(quat)
+
+    def link_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(L, 3) positions and (L, 4) quaternions x y z w of the culled links' URDF frames, world."""
         pb, c = self.pb, self.client
         pos = np.zeros((len(self.links), 3))
         quat = np.zeros((len(self.links), 4))
@@ -157,7 +162,7 @@ class FrustumCuller:
             p, q = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
             p, q = pb.multiplyTransforms(p, q, *self._base_inertial)
             pos[self.base], quat[self.base] = p, q
-        return pos, _quat_matrices(quat)
+        return pos, quat
 
     def visible(self, cam: np.ndarray, rot: np.ndarray, tan_x: float, tan_y: float,
                 frames: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
@@ -301,22 +306,25 @@ class MujocoEyes:
         self.seg_lut[1 + self.link_geoms] = [robot + ((self.links[k] + 1) << 24) for k in self.geom_owner]
         self.floor_geom = int(np.flatnonzero(m.geom_bodyid == m.body("floor").id)[0])
         self.images = 0
+        self._eye_quat = np.zeros(4)
 
     def set_floor(self, body: int | None, top: float | None = None) -> None:
         """The floor box (PyBullet body id `body`, top at world z `top`), or none."""
         self.data.mocap_pos[self.floor_mocap] = [0.0, 0.0, (top - FLOOR_HALF[2]) if body is not None else -100.0]
         self.seg_lut[1 + self.floor_geom] = body if body is not None else -1
 
-    def render(self, frames: tuple[np.ndarray, np.ndarray], cam: np.ndarray, rot: np.ndarray,
+    def render(self, poses: tuple[np.ndarray, np.ndarray], cam: np.ndarray, rot: np.ndarray,
                show: np.ndarray | None = None, segmentation: bool = False):  # fmt: skip
         """RGB (H, W, 3) uint8 from a camera at `cam` with axes `rot` (right, up, backwards), the links at
-        `frames` ((L, 3) positions, (L, 3, 3) rotations of their URDF frames); with `segmentation` also the mask."""
+        `poses` ((L, 3) positions, (L, 4) quaternions x y z w of their URDF frames, `FrustumCuller.link_poses`);
+        with `segmentation` also the mask."""
         mujoco, m, d = self.mujoco, self.model, self.data
-        pos, rots = frames
+        pos, quat = poses
         d.mocap_pos[self.link_mocap] = pos
-        d.mocap_quat[self.link_mocap] = _matrix_quats(rots)
+        d.mocap_quat[self.link_mocap] = np.asarray(quat)[:, [3, 0, 1, 2]]
         d.mocap_pos[self.eye_mocap] = cam
-        d.mocap_quat[self.eye_mocap] = _matrix_quats(rot[None])[0]
+        mujoco.mju_mat2Quat(self._eye_quat, np.ascontiguousarray(rot, dtype=float).reshape(9))
+        d.mocap_quat[self.eye_mocap] = self._eye_quat
         shown = np.ones(len(self.links), dtype=bool) if show is None else np.asarray(show, dtype=bool)
         m.geom_group[self.link_geoms] = np.where(shown[self.geom_owner], 0, _HIDDEN_GROUP)
         mujoco.mj_kinematics(m, d)
@@ -343,13 +351,6 @@ class MujocoEyes:
 
 def _fmt(values) -> str:
     return " ".join(f"{float(v):.9g}" for v in values)
-
-
-def _matrix_quats(rots: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions w x y z of (N, 3, 3) rotation matrices."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(rots).as_quat()[:, [3, 0, 1, 2]]
 
 
 class EyeCameras:
@@ -402,10 +403,10 @@ class EyeCameras:
         pb = self.pb
         cam, rot = self.camera(eye)
         if self.scene is not None:
-            frames = self.culler.link_frames()
-            show = self.culler.visible(cam, rot, self.tan_x, self.tan_y, frames)
+            pos, quat = self.culler.link_poses()
+            show = self.culler.visible(cam, rot, self.tan_x, self.tan_y, (pos, _quat_matrices(quat)))
             self.culler.hidden_images += int((~show).sum())
-            return self.scene.render(frames, cam, rot, show, segmentation)
+            return self.scene.render((pos, quat), cam, rot, show, segmentation)
         if self.culler is not None:
             self.culler.apply(self.culler.visible(cam, rot, self.tan_x, self.tan_y))
         view = pb.computeViewMatrix(
