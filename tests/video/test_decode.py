@@ -96,6 +96,16 @@ def test_unreadable_and_missing(tmp_path):
         VideoReader(empty)
 
 
+def test_unsupported_codec(tmp_path):
+    """A Matroska video track whose codec no decoder knows (its codec id rewritten)."""
+    path = write_video(tmp_path / "odd.mkv", [pattern(i) for i in range(5)])
+    data = path.read_bytes()
+    assert data.count(b"V_MPEG4/ISO/AVC") == 1
+    path.write_bytes(data.replace(b"V_MPEG4/ISO/AVC", b"V_QQQQQ/ISO/ZZZ"))
+    with pytest.raises(InputError, match="unsupported codec"):
+        VideoReader(path)
+
+
 def test_audio_only_has_no_video_stream(tmp_path):
     import av
 

@@ -65,6 +65,7 @@ def test_pose_command(tmp_path, demo_videos, mediapipe_ready):
 
 @pytest.mark.parametrize(("make", "message"), [
     ("text", "not a readable video"),
+    ("odd_codec", "unsupported codec"),
     ("missing", "no such video file"),
     ("blank", "no person detected"),
     ("unknown_estimator", "unknown pose estimator"),
@@ -74,6 +75,9 @@ def test_pose_command_bad_input(tmp_path, mediapipe_ready, make, message):
     extra = []
     if make == "text":
         path.write_text("hello")
+    elif make == "odd_codec":
+        path = write_video(tmp_path / "clip.mkv", [np.full((120, 160, 3), 80, dtype=np.uint8) for _ in range(3)])
+        path.write_bytes(path.read_bytes().replace(b"V_MPEG4/ISO/AVC", b"V_QQQQQ/ISO/ZZZ"))
     elif make == "blank":
         write_video(path, [np.full((120, 160, 3), 80, dtype=np.uint8) for _ in range(3)])
     elif make == "unknown_estimator":

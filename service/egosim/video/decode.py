@@ -112,8 +112,8 @@ class VideoReader:
         try:
             yield from self._container.decode(self._stream)
         except av.error.FFmpegError as exc:
-            raise InputError(f"{self.path.name}: the video stream cannot be decoded ({_reason(exc)}); re-encode it "
-                             "(e.g. to H.264 or VP9)") from exc  # fmt: skip
+            raise InputError(f"{self.path.name}: the video stream cannot be decoded ({_reason(exc)}: an unsupported "
+                             "codec or a damaged file); re-encode it (e.g. to H.264 or VP9)") from exc  # fmt: skip
 
     def _peek(self):
         av = _av()
