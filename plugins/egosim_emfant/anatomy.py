@@ -1,9 +1,10 @@
-"""Anatomical tables of the EMFANT-style infant: segments, the 39 DoF with infant ROM, couplings, body density.
+"""Anatomical tables of the EMFANT-style infant: segments, the 41 DoF with infant ROM, couplings, body density.
 
 Sources (facts only; docs/embodiments/emfant.md discusses each choice):
 - Segment/DoF layout: EMFANT's counts (17 segments, 37 DoF; Kanazawa et al. 2023, via shared/reference/emfant.md
   §1.2) with the per-level split of the EMFANT-sized benchmark model there (§3.2), plus a tibial rotation at each
-  knee (#11: real captures turn the foot out of the knee's plane); segment and DoF names are ours.
+  knee and an inversion at each ankle (#11: real captures turn and roll the foot out of the knee's plane);
+  segment and DoF names are ours.
 - ROM: MIMo's joint table (trieschlab/MIMo, mimo.md §1.3) for the magnitudes it has; newborn flexion contractures
   of hip and knee and the large newborn ankle dorsiflexion from Waugh et al. 1983 (Phys Ther 63:1616), Forero et al.
   1989 (J Pediatr Orthop 9:391) and Broughton et al. 1993 (J Pediatr Orthop 13:263) as recalled magnitudes
@@ -112,6 +113,8 @@ def limb_joints(side: str, age_months: float) -> list[JointSpec]:
                   "tibial rotation, internal +; ~30° each way at 90° flexion (adult, recalled), any flexion here"),
         JointSpec(s + "ankle_dorsiflexion", s + "foot", (0, -1, 0), (-50, dorsi),
                   "MIMo foot1 −63..32; newborn dorsiflexion ~60° (Waugh 1983)"),
+        JointSpec(s + "ankle_inversion", s + "foot", (1, 0, 0), (-33, 31),
+                  "MIMo foot2 −33..31 (subtalar: the sole turned in +; #11, feet rolled in real captures)"),
     ]  # fmt: skip
 
 

@@ -1,6 +1,6 @@
 """Keypoint inverse kinematics: damped least squares on the BODY_25 site Jacobians, warm-started frame to frame.
 
-Couplings are handled by parametrisation: the solver's unknowns are the free root (6) and the 34 independent
+Couplings are handled by parametrisation: the solver's unknowns are the free root (6) and the 36 independent
 hinges; each dependent hinge moves as `coef × master` (the chain rule folds it into the master's Jacobian column),
 so every IK pose satisfies the `<equality>` constraints exactly. ROM is enforced by projecting the hinges onto
 their ranges after every step (dependents follow their masters, whose ranges are chosen to keep them in range).

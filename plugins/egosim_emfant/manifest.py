@@ -10,7 +10,7 @@ MANIFEST = Manifest(
     runtime="egosim_emfant.embodiment:EmfantEmbodiment",
     display_name="EMFANT-style musculoskeletal infant (MuJoCo)",
     description=(
-        "17 rigid segments, 39 DoF, 162 muscle-tendon units as spatial tendons, joint couplings, ~5,000 skin "
+        "17 rigid segments, 41 DoF, 162 muscle-tendon units as spatial tendons, joint couplings, ~5,000 skin "
         "sensors, binocular 90° eyes; IK then 1 kHz forward dynamics with joint-space PD tracking"
     ),
     modalities=("proprioception", "touch", "vision", "vestibular"),

@@ -27,16 +27,16 @@ class InfantModel:
     model: mujoco.MjModel
     layout: Layout
     xml: str
-    joint_names: list[str]  # the 39 hinges, model order
+    joint_names: list[str]  # the 41 hinges, model order
     segment_names: list[str]  # the 17 bodies
     tendon_names: list[str]
-    qpos_adr: np.ndarray  # (39,) qpos address of each hinge
-    dof_adr: np.ndarray  # (39,) dof address
+    qpos_adr: np.ndarray  # (41,) qpos address of each hinge
+    dof_adr: np.ndarray  # (41,) dof address
     keypoint_site: np.ndarray  # (25,) site id per BODY_25 name
     master_of: dict[int, tuple[int, float]]  # hinge index -> (master hinge index, coefficient)
     lengthranges: dict[str, tuple[float, float]]
     has_muscles: bool
-    pd_actuator: np.ndarray | None = None  # (39,) actuator id of each hinge's engine PD, None when built without
+    pd_actuator: np.ndarray | None = None  # (41,) actuator id of each hinge's engine PD, None when built without
     root_actuator: np.ndarray | None = None  # (6,) root PD actuators (x, y, z, rx, ry, rz in the reference frame)
 
     @property
@@ -49,7 +49,7 @@ class InfantModel:
         return [i for i in range(len(self.joint_names)) if i not in self.master_of]
 
     def coupled_hinges(self, q_hinges: np.ndarray) -> np.ndarray:
-        """Fill the dependent hinges from their masters (arrays of shape (..., 39))."""
+        """Fill the dependent hinges from their masters (arrays of shape (..., 41))."""
         q = np.array(q_hinges, dtype=np.float64)
         for dep, (master, coef) in self.master_of.items():
             q[..., dep] = coef * q[..., master]

@@ -36,7 +36,7 @@ def test_counts_from_the_compiled_model(infant):
     skeleton = [m.body(i).name for i in range(1, m.nbody)]
     assert sorted(skeleton) == sorted(segment_names()) and len(skeleton) == 17
     hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-    assert len(hinges) == 39 and m.nv - 6 == 39  # EMFANT's 37 + a tibial rotation per knee
+    assert len(hinges) == 41 and m.nv - 6 == 41  # EMFANT's 37 + a tibial rotation and an inversion per leg
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
     assert m.ntendon == 162 and m.nu == 162
     assert all(m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_TENDON for i in range(m.nu))
@@ -55,7 +55,7 @@ def test_counts_from_the_compiled_model(infant):
 def test_engine_pd_actuators_follow_the_muscles_and_leave_the_skin_alone(infant):
     im = build_model(BodyCalibration.for_age(6), lengthranges=infant.lengthranges, pd_actuators=True)
     m = im.model
-    assert m.nu == 162 + 39 + 6 and im.n_muscles == 162
+    assert m.nu == 162 + 41 + 6 and im.n_muscles == 162
     assert all(m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_TENDON for i in range(162))  # muscles keep ids 0..161
     assert [m.actuator(int(i)).name for i in im.pd_actuator] == [f"pd_{n}" for n in im.joint_names]
     assert all(m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_SITE for i in im.root_actuator)
@@ -156,7 +156,7 @@ def test_rhythms_couple_thorax_and_girdles_only_when_asked():
     free = build_model(cal, muscles=False, rhythms=False)
     coupled = build_model(cal, muscles=False, rhythms=True)
     assert free.model.neq == 1 and coupled.model.neq == 5
-    assert len(free.independent) == len(coupled.independent) + 4 == 38
+    assert len(free.independent) == len(coupled.independent) + 4 == 40
     names = [free.joint_names[i] for i in free.independent]
     assert {"thoracic_flexion", "r_girdle_elevation", "l_girdle_elevation"} <= set(names)
     from egosim_emfant.manifest import MANIFEST

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 from egosim.calibration import BodyCalibration
 from egosim.keypoints import INDEX
 from egosim_emfant.ik import KeypointIK
@@ -67,15 +68,17 @@ def test_shoulder_joint_centres_and_the_neck_site_are_registered_where_the_data_
     assert np.isclose(np.linalg.norm(capped_sum({}, far, size_factor=2.0)["Neck"]), 2 * MAX_OFFSET_M)
 
 
-def test_a_foot_turned_out_of_the_knee_plane_is_reached_without_moving_the_knee():
-    """Real captures turn the foot 30° out of the plane of hip, knee and ankle (bvh-freebvh); the tibial rotation
-    reaches it, so IK leaves the knee where the data has it (it was 17-22 mm off with a one-DoF knee)."""
+@pytest.mark.parametrize(("joint", "deg"), [("r_knee_rotation", -25.0), ("r_ankle_inversion", 20.0)])
+def test_a_foot_turned_or_rolled_out_of_the_knee_plane_is_reached_without_moving_the_knee(joint, deg):
+    """Real captures turn the foot 30° out of the plane of hip, knee and ankle (bvh-freebvh) and roll it (Qualisys);
+    the tibial rotation and the ankle inversion reach it, so IK leaves the knee where the data has it (it was
+    17-22 mm off with a one-DoF knee and ankle)."""
     im = build_model(BodyCalibration.for_age(12), muscles=False)
     q = im.model.qpos0.copy()
     h = np.zeros(len(im.joint_names))
-    turned_out = {"r_hip_flexion": 40, "r_knee_flexion": 60, "r_knee_rotation": -25, "r_ankle_dorsiflexion": 10}
-    for name, deg in turned_out.items():
-        h[im.joint_names.index(name)] = np.radians(deg)
+    turned_out = {"r_hip_flexion": 40, "r_knee_flexion": 60, joint: deg, "r_ankle_dorsiflexion": 10}
+    for name, angle in turned_out.items():
+        h[im.joint_names.index(name)] = np.radians(angle)
     q[im.qpos_adr] = im.coupled_hinges(h)
     target, _ = _sites(im, q)
     weight = np.zeros(len(target))
@@ -85,4 +88,4 @@ def test_a_foot_turned_out_of_the_knee_plane_is_reached_without_moving_the_knee(
     sites, _ = _sites(im, fitted)
     errors = {n: np.linalg.norm(sites[INDEX[n]] - target[INDEX[n]]) for n in ("RKnee", "RAnkle", "RBigToe")}
     assert fit < 1e-3 and max(errors.values()) < 2e-3, errors
-    assert abs(np.degrees(fitted[im.qpos_adr[im.joint_names.index("r_knee_rotation")]]) + 25) < 3.0
+    assert abs(np.degrees(fitted[im.qpos_adr[im.joint_names.index(joint)]]) - deg) < 3.0

@@ -63,8 +63,8 @@ def test_dynamics_follow_the_keypoints_within_5mm(demo):
     d = r.details
     assert d["stable"] and d["sim_steps"] >= 1400 and d["sim_timestep_s"] == 0.001
     assert d["tracking_rms_deg"] < 2.0
-    assert d["segments"] == 17 and d["dof"] == 39 and d["muscle_tendon_units"] == 162
-    assert r.joint_positions.shape == (45, 39) and r.root_poses.shape == (45, 7)
+    assert d["segments"] == 17 and d["dof"] == 41 and d["muscle_tendon_units"] == 162
+    assert r.joint_positions.shape == (45, 41) and r.root_poses.shape == (45, 7)
 
 
 def test_trajectory_respects_rom_and_couplings(demo):
@@ -84,7 +84,7 @@ def test_streams_at_the_session_rate_and_at_1khz(demo):
     joints = sink.messages["/proprioception/joints"]
     assert len(joints) == 45  # default: the session's 30 fps
     names, pos, vel, eff = joints[10][1]
-    assert len(names) == 39 and np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all()
+    assert len(names) == 41 and np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all()
     muscles = sink.messages["/proprioception/muscles"][10][1]
     assert len(muscles["length_m"]) == 162 and len(muscles["velocity_m_s"]) == 162 and len(muscles["force_n"]) == 162
     imu = sink.messages["/vestibular/imu"][5][1]
