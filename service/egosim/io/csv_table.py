@@ -100,7 +100,9 @@ def read_csv(
     if not units:
         notes.append(f"units {unit} guessed from the body size (pass units=m|cm|mm)")
     default_up = "-y" if skeleton is not None and get_skeleton(skeleton).name == "mediapipe33" else "z"
-    pos = orient(pos * unit_scale(unit), up_axis, default_up, notes=notes)
+    pos = np.asarray(pos, dtype=np.float64)
+    pos *= unit_scale(unit)  # in place: _map's array is this reader's own
+    pos = orient(pos, up_axis, default_up, notes=notes)
     rate = resolve_fps(fps, None, times)
     return session3d(
         pos,

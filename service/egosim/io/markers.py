@@ -210,7 +210,7 @@ def map_named_points(
             f"only head points ({', '.join(f'{k}<-{v[0]}' for k, v in used.items())}) match BODY_25 names, which "
             "cannot place a body (is this a human?); pass --marker-map FILE to import them anyway"
         )
-    positions, out_conf = finalize(out, out_conf)
+    positions, out_conf = finalize(out, out_conf, copy=False)  # `out` is ours: no second copy (#19)
     return positions, out_conf, used
 
 

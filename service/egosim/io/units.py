@@ -68,13 +68,16 @@ def parse_axis(axis: str) -> tuple[int, float]:
 def to_z_up(points: np.ndarray, up: str) -> np.ndarray:
     """Rotate (..., 3) `points` so that axis `up` becomes +z (proper rotation; NaN stays NaN)."""
     index, sign = parse_axis(up)
-    pts = np.array(points, dtype=np.float64, copy=True)
+    pts = np.asarray(points, dtype=np.float64)
+    signs = np.ones(3)
     if sign < 0:  # 180 degrees about the next axis flips the up axis and the one after it
-        pts[..., index] *= -1.0
-        pts[..., (index + 2) % 3] *= -1.0
+        signs[index] = signs[(index + 2) % 3] = -1.0
     # Cyclic permutation that puts `index` last: x-up -> (y, z, x); y-up -> (z, x, y); z-up unchanged.
     order = [(index + 1) % 3, (index + 2) % 3, index]
-    return pts[..., order]
+    out = np.empty(pts.shape, dtype=np.float64)  # the one copy (a session's worth of memory, #19)
+    for j, source in enumerate(order):
+        np.multiply(pts[..., source], signs[source], out=out[..., j])
+    return out
 
 
 def from_z_up(points: np.ndarray, up: str) -> np.ndarray:
