@@ -15,13 +15,14 @@ from egosim.plausibility import still_frames
 from egosim.plugin import BodyMap, Embodiment, Motion, Progress, Retargeted, StreamSink, no_progress
 from egosim.spectrum import AUTO, noise_cutoff_hz
 from egosim.support import CRIB_MATTRESS
+from egosim.world import World, body_yaw, mjcf_fragments, place_world
 
 from egosim_emfant.annotation import body_map as emfant_body_map
 from egosim_emfant.demo_motion import lowest_point
 from egosim_emfant.ik import MIN_KEYPOINTS, KeypointIK
 from egosim_emfant.manifest import MANIFEST
 from egosim_emfant.mattress import HALF_SIZE_M, RestedReference, contact_parameters, max_tilt_deg, rest_reference
-from egosim_emfant.mjcf import MattressGeom
+from egosim_emfant.mjcf import HIDDEN_GROUP, WORLD_GROUP, MattressGeom
 from egosim_emfant.model import InfantModel, build_model
 from egosim_emfant.registration import apply_offsets, capped_sum, shoulder_drop, site_offsets
 from egosim_emfant.separation import separate_body_parts
@@ -111,9 +112,11 @@ class EmfantEmbodiment(Embodiment):
         elif floor is None:
             floor = self._auto_floor(ik.qpos)
         t_built = time.perf_counter()
+        world = self._world(reference, mattress.top_z if mattress is not None else float(floor))
         sim = build_model(self.calibration, muscles=bool(o["muscles"]), floor_z=float(floor),
                           lengthranges=self.kinematic.lengthranges, shoulder_drop=drop, pd_actuators=engine,
-                          rhythms=self.rhythms, mattress=mattress)  # fmt: skip
+                          rhythms=self.rhythms, mattress=mattress,
+                          world=mjcf_fragments(world, group=WORLD_GROUP))  # fmt: skip
         apply_offsets(sim, offsets)
         rate = float(o["output_rate_hz"] or motion.fps)
         rate = min(rate, 1000.0)
@@ -171,6 +174,7 @@ class EmfantEmbodiment(Embodiment):
             "tracker": o["tracker"],
             "pd_gains": {"kp_per_s2": round(tracker.kp, 1), "kd_per_s": round(tracker.kd, 2)},
             "floor_height_m": round(float(floor), 5),
+            "world": world.summary(),
             "shoulder_drop_m": round(drop, 4),
             "registered_sites_mm": {k: round(float(np.linalg.norm(v)) * 1000, 2) for k, v in offsets.items()},
             "output_rate_hz": rate,
@@ -245,6 +249,22 @@ class EmfantEmbodiment(Embodiment):
             out[i] = lowest_point(m, d, back)
         return out + MATTRESS_PRELOAD_M
 
+    def _world(self, qpos: np.ndarray, top: float) -> World:
+        """The world the eyes see (egosim.world, option `world`), on the support's top around the root's path,
+        the mobile above the highest the head gets (every 10th frame of the reference)."""
+        km = self.kinematic
+        m, d = km.model, mujoco.MjData(km.model)
+        pelvis, head = m.body("pelvis").id, m.body("head").id
+        frames = range(0, len(qpos), 10)
+        hips, heads = np.zeros((len(frames), 3)), np.zeros((len(frames), 3))
+        for i, t in enumerate(frames):
+            d.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(m, d)
+            hips[i], heads[i] = d.xpos[pelvis], d.xpos[head]
+        head_top = float(heads[:, 2].max()) + 0.1 if len(heads) else None  # the head's centre + ~its radius
+        return place_world(str(self.options["world"]), top, qpos[:, :2], head_top_z=head_top,
+                           yaw_rad=body_yaw(hips, heads))  # fmt: skip
+
     def _auto_floor(self, qpos: np.ndarray) -> float:
         """1 mm below the lowest body point over the IK trajectory: the body may rest on it but never starts in it."""
         m = self.kinematic.model
@@ -276,7 +296,7 @@ class EmfantEmbodiment(Embodiment):
         from egosim.scene import mujoco_entities
 
         sim = retargeted.state["sim"]
-        return mujoco_entities(sim.model, set(sim.segment_names))
+        return mujoco_entities(sim.model, set(sim.segment_names), groups=(0, 1, HIDDEN_GROUP))  # not the world
 
 
 #: The trunk lies where its long axis is within this angle of the horizontal.

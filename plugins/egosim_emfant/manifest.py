@@ -64,5 +64,8 @@ MANIFEST = Manifest(
                aliases=("vision_size",)),
         Option("vision_rate_hz", None, "rate of the eye images; null = the output rate", type="number",
                nullable=True, unit="Hz", exclusive_minimum=0.0, maximum=1000.0),
+        Option("world", "nursery", 'the scene the eyes see (egosim.world): "nursery" (a crib when the body stays on '
+               'its mattress, else a room\'s floor), "crib", "floor" (a room, toys, a caregiver stand-in), "none" '
+               "(the floor and mattress only)", choices=("nursery", "crib", "floor", "none")),
     ),
 )

@@ -23,6 +23,9 @@ EXCLUDED_PAIRS = [("pelvis", "thorax"), ("head", "thorax"), ("thigh", "abdomen")
 COLLIDE = {"contype": "1", "conaffinity": "1", "condim": "3", "solref": "0.02 1", "solimp": "0.8 0.95 0.01"}
 FLOOR = {"contype": "1", "conaffinity": "1", "condim": "3", "solref": "0.01 1", "solimp": "0.9 0.95 0.001"}
 NOCOLLIDE = {"contype": "0", "conaffinity": "0"}
+#: Geom groups of the eyes' world (drawn, left out of /scene/body) and of the support the world replaces in the
+#: eyes (not drawn by default, kept in /scene/body).
+WORLD_GROUP, HIDDEN_GROUP = 2, 4
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,12 @@ def build_mjcf(
     pd_actuators: bool = False,
     rhythms: bool = True,
     mattress: MattressGeom | None = None,
+    world: tuple[str, str] | None = None,
 ) -> str:
+    """`world`: the (asset, worldbody) MJCF of the scene the eyes see (`egosim.world.mjcf_fragments`, geom group
+    `WORLD_GROUP`); with one, the floor plane and the mattress still collide but move to `HIDDEN_GROUP`, which
+    the eyes do not draw (the world draws its own mattress)."""
+    scene = world
     root = ET.Element("mujoco", model="emfant_infant")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     ET.SubElement(root, "option", timestep="0.001", integrator="implicitfast", cone="pyramidal")
@@ -74,6 +82,8 @@ def build_mjcf(
                   rgb1="0.75 0.85 1.0", rgb2="0.3 0.35 0.45")  # fmt: skip
     ET.SubElement(asset, "material", name="floor", texture="grid", texrepeat="8 8")
     ET.SubElement(asset, "material", name="skin", rgba="0.95 0.78 0.68 1")
+    if scene is not None and scene[0]:
+        asset.extend(ET.fromstring(f"<asset>{scene[0]}</asset>"))
     default = ET.SubElement(root, "default")
     ET.SubElement(default, "joint", type="hinge", limited="true", solreflimit="0.02 1", solimplimit="0.95 0.99 0.001")
     ET.SubElement(default, "site", group="5", size="0.002")
@@ -97,6 +107,12 @@ def build_mjcf(
         ET.SubElement(world, "geom", name="mattress", type="box", size=_f(*mattress.half_size, half_z),
                       pos=_f(*mattress.centre_xy, mattress.top_z - half_z), material="floor",
                       **{**FLOOR, **mattress.contact})  # fmt: skip
+    if scene is not None and scene[1]:
+        for name in ("floor", "mattress"):
+            geom = world.find(f"geom[@name='{name}']")
+            if geom is not None:
+                geom.set("group", str(HIDDEN_GROUP))
+        world.extend(ET.fromstring(f"<worldbody>{scene[1]}</worldbody>"))
 
     joints_by_body: dict[str, list] = {}
     for spec in all_joints(age_months):

@@ -70,10 +70,12 @@ def build_model(
     pd_actuators: bool = False,
     rhythms: bool = True,
     mattress: MattressGeom | None = None,
+    world: tuple[str, str] | None = None,
 ) -> InfantModel:
     """Compile the infant. The floor is static geometry (MuJoCo does not move world geoms at run time), so a
     model for a session is compiled with its floor height; pass the `lengthranges` of an earlier build to skip
-    resampling them. `mattress`: a static mattress (its top, size and contact) above the floor. `rhythms`: couple the thorax to the lumbar spine and each girdle to its shoulder
+    resampling them. `mattress`: a static mattress (its top, size and contact) above the floor; `world`: the eyes'
+    scene (`mjcf.build_mjcf`). `rhythms`: couple the thorax to the lumbar spine and each girdle to its shoulder
     (`anatomy.couplings`)."""
     layout = build_layout(cal, body_mass(cal), shoulder_drop)
     ranges = lengthranges
@@ -81,7 +83,7 @@ def build_model(
         bare = mujoco.MjModel.from_xml_string(build_mjcf(layout, cal.age_months, muscles=False, rhythms=rhythms))
         ranges = sample_lengthranges(bare)
     xml = build_mjcf(layout, cal.age_months, muscles=muscles, tendons=tendons, lengthranges=ranges, floor_z=floor_z,
-                     pd_actuators=pd_actuators, rhythms=rhythms, mattress=mattress)  # fmt: skip
+                     pd_actuators=pd_actuators, rhythms=rhythms, mattress=mattress, world=world)  # fmt: skip
     model = mujoco.MjModel.from_xml_string(xml)
     names = [j.name for j in all_joints(cal.age_months)]
     # model order of hinges is body order; keep that so arrays line up with qpos

@@ -45,6 +45,9 @@ MANIFEST = Manifest(
         Option("vision_fov_deg", 60.0, "vertical field of view of each eye", unit="deg", minimum=5.0, maximum=170.0),
         Option("vision_every", 1, "render every n-th frame (vision dominates replay time without a GPU)",
                minimum=1, maximum=10_000),
+        Option("world", "nursery", 'the scene the eyes see (egosim.world): "nursery" (a crib when the body stays on '
+               'its mattress, else a room\'s floor), "crib", "floor" (a room, toys, a caregiver stand-in), "none" '
+               "(the floor plane only; also without the floor)", choices=("nursery", "crib", "floor", "none")),
         Option("fixate", "none", "where the eyes look", choices=("none", "left_hand", "right_hand", "hands")),
         Option("touch_scale", 1.0, "multiplies MIMo's touch-sensor spacings (2 = a quarter of the sensors)",
                unit="1", minimum=0.25, maximum=100.0),

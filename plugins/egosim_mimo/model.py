@@ -146,6 +146,7 @@ def build_model(
     neck_above_shoulders: float = 0.0,
     joint_set: str = "extended",
     body_mass_kg: float | None = None,
+    world: tuple[str, str] | None = None,
 ) -> BodyModel:
     """The MJCF of an infant with `cal`'s sizes; `floor_height` adds a floor plane at that z; `joint_set` is
     "extended" (MIMo's joints, the upper trunk freed from the lower and a shoulder girdle) or "mimo"
@@ -153,6 +154,8 @@ def build_model(
 
     `neck_above_shoulders` (m) puts the Neck site that far above the shoulder line (trackers differ: OpenPose's
     Neck is near the shoulder midpoint, marker sets put it at C7); |MidHip − Neck| stays `trunk_length`.
+    `world`: the (asset, worldbody) MJCF of the scene the eyes see (`egosim.world.mjcf_fragments`); with one,
+    the floor plane still collides but is not drawn (the world draws the mattress).
     """
     neck_lift = neck_above_shoulders
     specs = J.joint_set(joint_set)
@@ -228,13 +231,18 @@ def build_model(
     x.add(
         '<texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.85 0.95" rgb2="0.95 0.95 0.9" width="64" height="64"/>'
     )
+    if world is not None and world[0]:
+        x.add(world[0])
     x.close("asset")
     x.open("<worldbody>")
     x.add('<light name="top" pos="0 0 3" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.7 0.7 0.7"/>')
     if floor_height is not None:
         x.add(
-            f'<geom name="floor" type="plane" size="5 5 0.1" pos="0 0 {floor_height:.10g}" material="floor" rgba="1 1 1 1"/>'
+            f'<geom name="floor" type="plane" size="5 5 0.1" pos="0 0 {floor_height:.10g}" material="floor" rgba="1 1 1 1"'
+            + (' group="3"/>' if world is not None and world[1] else "/>")
         )
+    if world is not None and world[1]:
+        x.add(world[1])
 
     x.open('<body name="hip" pos="0 0 0.5">')
     x.add('<freejoint name="root"/>')

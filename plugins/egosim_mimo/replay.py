@@ -32,6 +32,7 @@ from egosim.plugin import (
     no_progress,
 )
 from egosim.support import Mattress, place_surface
+from egosim.world import DEFAULT_WORLD, World, body_yaw, mjcf_fragments, place_world
 
 from egosim_mimo.bodymap import limb_body_ids
 from egosim_mimo.geometry import lowest_point
@@ -64,6 +65,22 @@ def floor_estimate(m: mujoco.MjModel, qpos: np.ndarray, fps: float = 30.0, still
         mujoco.mj_kinematics(m, d)
         lows[t] = lowest_point(m, d)
     return place_surface(lows, fps, 0.0, still).height
+
+
+def mujoco_world(body: BodyModel, qpos: np.ndarray, top: float, name: str) -> World:
+    """The world the eyes see (egosim.world), placed on the mattress's top `top` around the root's path, the
+    mobile above the highest the head gets (every 10th frame's pose)."""
+    m = body.compile()
+    d = mujoco.MjData(m)
+    hip, head = m.body("hip").id, m.body("head").id
+    frames = range(0, len(qpos), 10)
+    hips, heads = np.zeros((len(frames), 3)), np.zeros((len(frames), 3))
+    for i, t in enumerate(frames):
+        d.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, d)
+        hips[i], heads[i] = d.xpos[hip], d.xpos[head]
+    head_top = float(heads[:, 2].max() + 2 * m.geom("head").size[0]) if len(heads) else None
+    return place_world(name, float(top), qpos[:, :2], head_top_z=head_top, yaw_rad=body_yaw(hips, heads))
 
 
 def limit_proximity(angles: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -113,8 +130,12 @@ class Replayer:
             elif floor is None:
                 floor = floor_estimate(m0, qpos_hint, fps, still)
         self.floor_height = floor
+        # the world stands on the mattress; without one (floor false) there is none
+        world = str(options.get("world", DEFAULT_WORLD)) if floor is not None else "none"
+        self.world = mujoco_world(body, qpos_hint, floor, world) if world != "none" else place_world("none", 0.0)
         self.body = build(
-            floor_height=floor, offscreen=(max(width, 64), max(height, 64)), fovy_deg=float(options["vision_fov_deg"])
+            floor_height=floor, offscreen=(max(width, 64), max(height, 64)), fovy_deg=float(options["vision_fov_deg"]),
+            world=mjcf_fragments(self.world),
         )
         self.m = self.body.compile()
         # contacts are found out to the annotation's reach; forces still come only from overlaps (touch.py)
@@ -325,6 +346,7 @@ class Replayer:
                 ),
             },
             "floor_height_m": self.floor_height,
+            "world": self.world.summary(),
             **({"rest": {**self.resting.details(), **shift, **_rest_quality(resting, still)}}
                if self.resting is not None else {}),  # fmt: skip
             "mass_kg": round(float(m.body_subtreemass[m.body("hip").id]), 4),
