@@ -334,8 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--export", help="comma list of mot,csv,trc,npz written beside the report (default: all; none "
                                     "for none): joint angles for OpenSim and spreadsheets, retargeted keypoints, "
                                     "proprioception arrays (docs/formats.md)")
-    p.add_argument("--image-format", dest="image_format", choices=("png", "jpeg"), default="png",
-                   help="the eyes' CompressedImage format in streams.mcap: png (lossless, default) or jpeg (smaller)")
+    p.add_argument("--image-format", dest="image_format", choices=("png", "jpeg", "raw"), default="png",
+                   help="the eyes in streams.mcap: png (lossless CompressedImage, default), jpeg (smallest, "
+                        "fastest) or raw (RawImage rgb8)")  # fmt: skip
     p.set_defaults(func=cmd_retarget)
 
     p = sub.add_parser("annotate", help="self-touch and hand regard of a retarget output, compared with codings")

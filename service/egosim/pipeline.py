@@ -185,8 +185,8 @@ def run_retarget(
     coding of this session; the report's annotations then compare the detected touches with it. `exports`:
     which of `egosim.exports.EXPORT_KINDS` to write beside the report (default all; () for none).
     `allow_partial=False` refuses an input the metrics cannot cover (`egosim.metrics.coverage`); either way the
-    report's `warnings` say what they miss. `image_format`: the eyes' `foxglove.CompressedImage` format in
-    streams.mcap, "png" (lossless) or "jpeg" (smaller)."""
+    report's `warnings` say what they miss. `image_format`: the eyes in streams.mcap, "png" (lossless
+    `foxglove.CompressedImage`), "jpeg" or "raw" (`foxglove.RawImage`; `egosim.streams.IMAGE_FORMATS`)."""
     if image_format not in IMAGE_FORMATS:
         raise InputError(f"image format {image_format!r} is not one of {', '.join(IMAGE_FORMATS)}; pick one of them")
     watch = Stopwatch({"import": import_seconds} if import_seconds is not None else None)

@@ -35,7 +35,9 @@ TOPIC_PREFIXES = ("/keypoints/", "/proprioception/", "/touch/", "/vision/", "/ve
                   "/scene/")  # fmt: skip
 #: Schemas of the well-known topics when a plugin names none.
 TOPIC_SCHEMAS = {"/vestibular/imu": "egosim.Imu", "/touch/contacts": "egosim.Contacts", "/vision/hands": "egosim.HandViews"}
-IMAGE_FORMATS = ("png", "jpeg")
+#: "png" (lossless CompressedImage, the default), "jpeg" (lossy CompressedImage, smallest and fastest), "raw"
+#: (foxglove.RawImage rgb8 as protobuf bytes: no encoding, zstd finds what repeats from frame to frame)
+IMAGE_FORMATS = ("png", "jpeg", "raw")
 #: The embodiment's geometry (`Embodiment.scene`), written once at the first frame.
 BODY_SCENE_TOPIC = "/scene/body"
 #: Colours (r, g, b, a) of the two skeletons: the input keypoints and the embodiment's retargeted ones.
@@ -80,9 +82,9 @@ class McapSink:
     ) -> None:
         """`keep`: topics whose JSON messages are also kept in `kept[topic]` as (log time ns, message), for the
         pipeline's own checks of what a plugin wrote (the vestibular stream for `egosim.plausibility`) and its
-        exports; an entry ending in "/" keeps every topic under that prefix. `image_format`: "png" (lossless,
-        the default) or "jpeg" (`jpeg_quality` 1–95, smaller) for the eyes' `foxglove.CompressedImage`. An
-        existing file at `path` is replaced."""
+        exports; an entry ending in "/" keeps every topic under that prefix. `image_format` (`IMAGE_FORMATS`):
+        "png" (lossless `foxglove.CompressedImage`, the default), "jpeg" (`jpeg_quality` 1–95) or "raw"
+        (`foxglove.RawImage` rgb8). An existing file at `path` is replaced."""
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -195,6 +197,16 @@ class McapSink:
 
     def write_image(self, topic: str, log_time_ns: int, rgb: np.ndarray, frame_id: str) -> None:
         m = self._foxglove.messages
+        if self.image_format == "raw":
+            img = np.ascontiguousarray(rgb, dtype=np.uint8)
+            if img.ndim != 3 or img.shape[2] != 3:
+                raise ValueError(f"images must be (H, W, 3) uint8 RGB, got {img.shape}")
+            h, w, _ = img.shape
+            ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))
+            self._typed(topic, "RawImage").log(m.RawImage(timestamp=ts, frame_id=frame_id, width=w, height=h, encoding="rgb8",
+                                                          step=3 * w, data=img.tobytes()), log_time=int(log_time_ns))  # fmt: skip
+            self.counts[topic] += 1
+            return
         data, fmt = self.encode_image(rgb)
         channel = self._typed(topic, "CompressedImage")
         ts = m.Timestamp(*divmod(int(log_time_ns), 1_000_000_000))

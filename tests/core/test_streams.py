@@ -192,3 +192,17 @@ def test_canonical_touch_from_contacts():
     assert force["5L"] == 0.5 and force["5R"] == 2.0 and force["7L"] == 0.5
     assert sum(locations["touched"]) == 3
     assert sorted(points) == ["belly", "l_hand"] and len(points["belly"]) == 2
+
+
+def test_raw_option_writes_foxglove_raw_images(tmp_path):
+    from egosim.analysis.reader import decode_image
+
+    rgb = np.zeros((4, 6, 3), np.uint8)
+    rgb[:, :, 1] = 255
+    with McapSink(tmp_path / "r.mcap", image_format="raw") as sink:
+        sink.write_image("/vision/left", 0, rgb, "eye_left")
+    assert _summary(tmp_path / "r.mcap")["/vision/left"][1].name == "foxglove.RawImage"
+    [(_, image)] = read_messages(tmp_path / "r.mcap", "/vision/left")
+    assert (image["width"], image["height"], image["encoding"], image["step"]) == (6, 4, "rgb8", 18)
+    assert image["data"] == rgb.tobytes()
+    np.testing.assert_allclose(decode_image(image), 0.587)  # the analysis reader takes it as written
