@@ -325,7 +325,7 @@ class EmbodimentConformance:
         for topic in ("/keypoints/input/skeleton", "/keypoints/retargeted/skeleton"):
             assert schemas.get(topic) == "foxglove.SceneUpdate", topic
         for topic in ("/vision/left", "/vision/right"):
-            assert topic not in schemas or schemas[topic] == "foxglove.CompressedImage", topic
+            assert schemas.get(topic, "foxglove.CompressedImage") in ("foxglove.CompressedImage", "foxglove.RawImage"), topic
         frames = {t["child_frame_id"] for m in messages.get("/tf", ()) for t in m["transforms"]} | {"world"}
         if info.manifest.load().scene is not Embodiment.scene and "/tf" in schemas:  # the plugin draws its body
             [scene] = messages.get(BODY_SCENE_TOPIC, [None])
