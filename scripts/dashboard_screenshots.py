@@ -86,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
                 capture(page, args.out / "job-view.png")  # what a 1280×800 screen shows first
                 capture(page, args.out / "job-view-plots.png", "#job-view-box")  # the whole view
                 capture(page, args.out / "job-report.png", "#report")
+                page.wait_for("document.querySelectorAll('#episodes tbody tr').length > 0")
+                capture(page, args.out / "review.png", "#episodes")
                 problems = page.problems()
     print(json.dumps({"job_frames": view["frames"], "frame_shown": frame, "timings_ms": timings,
                       "problems": problems}))

@@ -155,8 +155,12 @@ def test_scrubber_keys_clicks_and_episodes_move_everything_together(served, page
     episodes = sorted(view["episodes"], key=lambda e: e["onset_s"])
     assert episodes, "the sample's first 150 frames have episodes"
     dt = view["duration_s"] / (view["frames"] - 1)
-    onset = round((episodes[0]["onset_s"] - view["t0_s"]) / dt)
+    # (the rows are the detections, or a review another test saved: take the row's own onset)
+    first_onset = page.eval("+document.querySelector('#episodes tbody tr:first-child [data-field=onset_s]').value")
     page.click("#episodes tbody tr:first-child button")
+    wait_frame(page, round((first_onset - view["t0_s"]) / dt))
+    onset = round((episodes[0]["onset_s"] - view["t0_s"]) / dt)
+    page.eval(f"(s => {{ s.value = '{onset}'; s.dispatchEvent(new Event('input')); }})(document.querySelector('#frame-slider'))")
     wait_frame(page, onset)
     if len(episodes) > 1:
         page.eval("document.querySelector('#frame-play').focus()")

@@ -12,7 +12,7 @@ from egosim.testing.browser import enter_key
 READY = "document.querySelector('#job-view-box')?.dataset.ready === 'yes'"
 
 
-def test_review_edits_are_saved_as_a_reviewed_coding_and_come_back(served, page, browser, mimo_job):
+def test_review_edits_are_saved_as_a_reviewed_coding_and_come_back(served, page, browser, mimo_job, tmp_path):
     from egosim.testing.browser import tab
 
     job_id, _ = mimo_job
@@ -52,6 +52,18 @@ def test_review_edits_are_saved_as_a_reviewed_coding_and_come_back(served, page,
     assert status.startswith("Saved"), (status, page.text("#error"))
     assert f"{len(episodes)} episodes, 1 rejected" in status and "Dr. Ada Review" in status
     set_id = page.eval("document.querySelector('#episodes').dataset.saved")
+    # the saved review downloads from the page as the coding tools' files
+    page.send("Page.setDownloadBehavior", behavior="allow", downloadPath=str(tmp_path))
+    page.click("#review-exports [data-export=plain]")
+    target = tmp_path / f"review-{job_id[:8]}-plain.csv"
+    import time
+
+    deadline = time.monotonic() + 20
+    while not (target.exists() and target.stat().st_size):
+        assert time.monotonic() < deadline, list(tmp_path.iterdir())
+        time.sleep(0.1)
+    text = target.read_text()
+    assert "5L" in text and "hand_regard" in text, text  # the added touch, the kept hand regard
     assert page.problems() == []
 
     # what the API holds
@@ -85,3 +97,43 @@ def test_review_edits_are_saved_as_a_reviewed_coding_and_come_back(served, page,
         assert shown == [[e["limb"], e["location"] or "", pytest.approx(e["onset_s"]), pytest.approx(e["offset_s"])]
                          for e in events]
         assert again.problems() == []
+
+
+def _touches(events):
+    return sorted((e["limb"], e["location"], round(e["onset_s"], 2), round(e["offset_s"], 2))
+                  for e in events if e["kind"] == "self_touch")
+
+
+@pytest.mark.parametrize("fmt", ["tinytouch", "datavyu", "plain"])
+def test_a_review_exports_and_re_imports_to_the_same_episodes(served, mimo_job, fmt):
+    import io
+    import zipfile
+
+    job_id, _ = mimo_job
+    csv = ("limb,location,onset,offset,behaviour\nRH,5L,1.000,1.400,touch\nLH,3L,2.100,2.600,touch\n"
+           "LF,2R,3.000,3.300,touch\nLH,,0.500,0.900,hand_regard\n")
+    with served.client() as api:
+        job = api.get(f"/api/v1/jobs/{job_id}").json()
+        saved = api.post(f"/api/v1/sessions/{job['session_id']}/codings",
+                         files={"files": (f"review-{fmt}.csv", csv.encode())},
+                         data={"source": "reviewed", "fps": "30"}).json()
+        original = api.get(f"/api/v1/codings/{saved['id']}").json()
+        answer = api.get(f"/api/v1/codings/{saved['id']}/export", params={"format": fmt})
+        assert answer.status_code == 200, answer.text
+        if fmt == "plain":
+            files = {"files": ("reimport.csv", answer.content)}
+            assert answer.headers["content-type"].startswith("text/csv")
+        else:
+            assert answer.headers["content-type"] == "application/zip"
+            archive = zipfile.ZipFile(io.BytesIO(answer.content))
+            files = [("files", (name, archive.read(name))) for name in archive.namelist()]
+        again = api.post(f"/api/v1/sessions/{job['session_id']}/codings", files=files,
+                         data={"source": "manual", "fps": "30"})
+        assert again.status_code == 201, again.text
+        back = api.get(f"/api/v1/codings/{again.json()['id']}").json()
+        other_lab = api.get(f"/api/v1/codings/{'0' * 32}/export").status_code
+    assert _touches(back["events"]) == _touches(original["events"])
+    assert len(_touches(original["events"])) == 3
+    if fmt == "plain":  # the plain CSV keeps hand regard too
+        assert sum(e["kind"] == "hand_regard" for e in back["events"]) == 1
+    assert other_lab == 404

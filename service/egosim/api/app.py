@@ -17,6 +17,7 @@ from egosim.api.guard import ApiKeyGuard, FailedKeyLimiter, KeyPolicy
 from egosim.api.headers import SecurityHeaders
 from egosim.api.limits import BodySizeLimit
 from egosim.api.routes import analyses, annotations, artifacts, batches, health, jobs, plugins, reports, sessions, views
+from egosim.api.routes.coding_exports import router as coding_exports
 from egosim.dashboard import mount_dashboard
 from egosim.db.migrate import ensure_schema
 from egosim.jobs.context import JobContext, default_worker_name
@@ -68,11 +69,12 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
     app.include_router(health.router)
     for module in (sessions, jobs, artifacts, plugins, reports, annotations, batches, analyses, views):
         app.include_router(module.router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
+    app.include_router(coding_exports, prefix=API_PREFIX, responses=COMMON_RESPONSES)
     mount_dashboard(app)  # static pages at /dashboard (and / redirecting there); not in the OpenAPI document
     # outermost last: KeyPolicy (400 query key / 429 failed keys, no DB) → Backpressure → BodySizeLimit → ApiKeyGuard
     app.state.auth_limiter = limiter = FailedKeyLimiter(settings.auth_fail_limit, settings.auth_fail_window_s)
     app.add_middleware(ApiKeyGuard, limiter=limiter)  # runs after the size check: a refused key never makes us read a body
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes, video_max_bytes=settings.max_video_upload_bytes)
     app.add_middleware(Backpressure, max_in_flight=settings.api_max_in_flight,
                        queue_timeout_s=settings.api_queue_timeout_s, max_queued=settings.api_max_queued)
     app.add_middleware(KeyPolicy, limiter=limiter)

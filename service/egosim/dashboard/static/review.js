@@ -3,7 +3,7 @@
 // "reviewed" coding of the session (POST /sessions/{id}/codings, plain CSV, source=reviewed) with the reviewer's
 // name and the time on every row. The newest review of this job is loaded back on the next visit.
 
-import { api } from "./api.js";
+import { api, download } from "./api.js";
 import { h, num, shortId, when } from "./dom.js";
 
 const LIMBS = { self_touch: ["LH", "RH", "LF", "RF"], hand_regard: ["LH", "RH"] };
@@ -47,7 +47,8 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
       disabled: r.kind !== "self_touch", "aria-label": `location of ${r.kind.replace("_", " ")} at ${num(r.onset_s, 2)} s` });
     location.addEventListener("change", () => { r.location = location.value.trim(); });
     const time = (field) => {
-      const input = h("input", { type: "number", step: "0.01", min: "0", value: String(r[field]), class: "time",
+      r[field] = Number(Number(r[field]).toFixed(3)); // ms: finer than any frame rate codes
+      const input = h("input", { type: "number", step: "0.001", min: "0", value: String(r[field]), class: "time",
         "data-field": field, "aria-label": `${field === "onset_s" ? "onset" : "offset"} (s) of ${r.kind.replace("_", " ")} at ${num(r.onset_s, 2)} s` });
       input.addEventListener("change", () => { r[field] = Number(input.value); });
       return input;
@@ -99,6 +100,7 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
       status.textContent = `Saved as reviewed coding ${shortId(set.id)} by ${name} (${kept} episode${kept === 1 ? "" : "s"}, ` +
         `${rows.length - kept} rejected).`;
       section.dataset.saved = set.id;
+      showExports(set.id);
     } catch (err) {
       status.textContent = "Not saved.";
       ctx.showError(err);
@@ -108,6 +110,16 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
   }
 
   const saveButton = h("button", { type: "button", id: "review-save", onclick: (e) => save(e.currentTarget) }, "Save review");
+  const exports = h("p", { class: "review-exports", id: "review-exports" });
+  function showExports(setId) {
+    const labels = { tinytouch: "TinyTouch export", datavyu: "Datavyu CSVs", plain: "plain CSV" };
+    exports.replaceChildren("Download the saved review as ", ...Object.entries(labels).flatMap(([fmt, label], k) => [
+      k ? " · " : "",
+      h("button", { type: "button", class: "link", "data-export": fmt, onclick: () =>
+        download(`/codings/${encodeURIComponent(setId)}/export?format=${fmt}`,
+          `review-${job.id.slice(0, 8)}-${fmt}.${fmt === "plain" ? "csv" : "zip"}`).catch(ctx.showError) }, label)]));
+  }
+  if (saved) showExports(saved.id);
   section.append(
     h("h3", { id: "episodes-heading" }, `Episodes to review (${rows.length})`),
     h("p", { class: "hint" }, "Check each detected episode against the eye images and the 3D view (Go), keep or reject " +
@@ -122,7 +134,7 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
       h("button", { type: "button", class: "secondary", id: "review-add-touch", onclick: () => add("self_touch") }, "Add a missed self-touch here"),
       h("button", { type: "button", class: "secondary", id: "review-add-regard", onclick: () => add("hand_regard") }, "Add a missed hand regard here"),
       h("label", { for: "review-name" }, "Reviewer"), reviewer, saveButton),
-    status);
+    status, exports);
   redraw();
   return section;
 }
