@@ -64,6 +64,10 @@ MANIFEST = Manifest(
         Option("vision_renderer", "mujoco", '"mujoco": the same meshes in MuJoCo\'s OpenGL renderer (~2.5x cheaper '
                'than TinyRenderer on llvmpipe); "tiny": PyBullet\'s CPU TinyRenderer; "egl": PyBullet\'s EGL '
                "plugin; TinyRenderer when the others fail", choices=("mujoco", "tiny", "egl")),
+        Option("world", "nursery", 'the scene the eyes see (egosim.world; drawn by the "mujoco" renderer only): '
+               '"nursery" (a crib when the body stays on its mattress, else a room\'s floor), "crib", "floor" (a room, '
+               'toys, a caregiver stand-in), "none" (the floor box only; also without the floor)',
+               choices=("nursery", "crib", "floor", "none")),
         Option("vision_mesh_mm", 5.0, "vertex-clustering cell of the visual meshes the eyes see; 0 = pyCub's full "
                "meshes", unit="mm", minimum=0.0, maximum=50.0),
         Option("fixate", "none", "the eyes (tilt + pans) turn to look at this hand",

@@ -20,6 +20,7 @@ import pybullet as pb
 from egosim.keypoints import BODY_25
 from egosim.plausibility import still_frames
 from egosim.plugin import CONTACTS_TOPIC, HAND_VIEW_TOPIC, Progress, Retargeted, StreamSink
+from egosim.world import DEFAULT_WORLD, World, body_yaw, place_world
 from scipy.spatial.transform import Rotation
 
 from . import data
@@ -78,20 +79,21 @@ class Replayer:
         self._scene: MujocoEyes | None = None  # the eyes' MuJoCo scene ("mujoco" renderer), built on first use
         self._scene_warning: str | None = None
 
-    def _eye_scene(self, width: int, height: int, fov_deg: float) -> MujocoEyes | None:
+    def _eye_scene(self, width: int, height: int, fov_deg: float, world: World | None = None) -> MujocoEyes | None:
         """The MuJoCo eye scene for the "mujoco" renderer (None: another renderer, or MuJoCo could not render,
-        then TinyRenderer draws and the report says why)."""
+        then TinyRenderer draws and the report says why), with `world` around the robot (rebuilt when it moves)."""
         if str(self.options.get("vision_renderer", "mujoco")) != "mujoco" or self._scene_warning is not None:
             return None
         scene = self._scene
-        if scene is not None and (scene.width, scene.height, scene.fov_deg) == (width, height, fov_deg):
+        key = (width, height, fov_deg, _world_key(world))
+        if scene is not None and (scene.width, scene.height, scene.fov_deg, _world_key(scene.world)) == key:
             return scene
         if scene is not None:
             scene.close()
         self._scene = None
         try:
             self._scene = MujocoEyes(self._urdf_dir / "icub_full_pybullet.urdf", self.culler.links, self.link_index,
-                                     self.robot, width, height, fov_deg)  # fmt: skip
+                                     self.robot, width, height, fov_deg, world)  # fmt: skip
         except Exception as exc:  # no OpenGL for MuJoCo here (or it refused the meshes): TinyRenderer instead
             self._scene_warning = f"MuJoCo eye renderer unavailable ({type(exc).__name__}: {exc}); used TinyRenderer"
         return self._scene
@@ -141,6 +143,21 @@ class Replayer:
                                    still_frames(retargeted.keypoints, BODY_25, fps),
                                    None if given is None else float(given))  # fmt: skip
         return resting, self._sampler
+
+    def _world(self, retargeted: Retargeted, top: float | None, roots: np.ndarray) -> World | None:
+        """The world the eyes see (egosim.world, option `world`) on the support's top `top` (None: no floor, no
+        world), around the root's path; the mobile above the highest the robot's nose gets (+ 10 cm)."""
+        name = str(self.options.get("world", DEFAULT_WORLD))
+        if top is None or name == "none":
+            return None
+        lift = (roots[:, 2] - retargeted.root_poses[:, 2])[:, None]  # the rest on the mattress lifts the root
+        kp = retargeted.keypoints
+        hips, heads = kp[:, BODY_25.index("MidHip")].copy(), kp[:, BODY_25.index("Nose")].copy()
+        hips[:, 2:] += lift
+        heads[:, 2:] += lift
+        z = heads[:, 2][np.isfinite(heads[:, 2])]
+        return place_world(name, float(top), roots[:, :2], head_top_z=float(z.max()) + 0.10 if len(z) else None,
+                           yaw_rad=body_yaw(hips, heads))  # fmt: skip
 
     def _set_pose(self, root: np.ndarray, q: np.ndarray, eyes: np.ndarray | None = None) -> None:
         c = self.client
@@ -210,7 +227,9 @@ class Replayer:
         cams = scene = None
         if want & {"vision", "touch"} or o["fixate"] != "none":  # touch too: hand regard needs the eyes' poses
             if "vision" in want or o["fixate"] != "none":
-                scene = self._eye_scene(int(o["vision_width"]), int(o["vision_height"]), float(o["vision_fov_deg"]))
+                world = self._world(retargeted, floor_h, roots)
+                scene = self._eye_scene(int(o["vision_width"]), int(o["vision_height"]), float(o["vision_fov_deg"]),
+                                        world)  # fmt: skip
             if scene is not None:
                 scene.set_floor(self.floor, floor_h)
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
@@ -367,6 +386,9 @@ class Replayer:
                     "vision_seconds": round(t_vis, 3),
                     "vision_renderer": renderer_name,
                     "vision_mesh_mm": float(o["vision_mesh_mm"]),
+                    # the world is drawn by the MuJoCo eyes only (TinyRenderer and EGL see the floor box)
+                    "world": scene.world.summary() if scene is not None and scene.world is not None
+                    else {"world": "none"},
                 }
             )
             if self._renderer[2] or self._scene_warning:
@@ -402,3 +424,10 @@ class Replayer:
             pb.disconnect(self.client)
         self.client = None
         shutil.rmtree(self._urdf_dir, ignore_errors=True)
+
+
+def _world_key(world: World | None) -> tuple | None:
+    """What identifies a placed world (its geoms follow from these)."""
+    if world is None:
+        return None
+    return (world.kind, tuple((g.name, g.pos) for g in world.geoms))

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from egosim.annotation.view import hand_in_view
+from egosim.world import World, mjcf_fragments
 
 from .analytic import subproblem1, subproblem2
 from .bodymap import HAND_RADIUS_M, HAND_TIPS, LIMB_LINKS
@@ -237,7 +238,9 @@ class MujocoEyes:
     """
 
     def __init__(self, urdf: Path, links: list[int], link_index: dict[str, int], robot: int, width: int,
-                 height: int, fov_deg: float) -> None:  # fmt: skip
+                 height: int, fov_deg: float, world: World | None = None) -> None:  # fmt: skip
+        """`world`: the scene around the robot (`egosim.world`); with one, its mattress (or room floor) stands for
+        the floor box, which is then not drawn."""
         from egosim.rendering import choose_mujoco_gl
         from scipy.spatial.transform import Rotation
 
@@ -267,6 +270,8 @@ class MujocoEyes:
                              f'rgba="{_fmt(vis["rgba"])}"/>')  # fmt: skip
                 owner.append(k)
             bodies.append(f'<body name="link{k}" mocap="true">{"".join(geoms)}</body>')
+        self.world = world if world is not None and world.geoms else None
+        world_assets, world_bodies = mjcf_fragments(self.world) if self.world is not None else ("", "")
         xml = f"""<mujoco model="icub_eyes">
   <compiler inertiafromgeom="false"/>
   <statistic extent="1" center="0 0 0"/>
@@ -279,6 +284,7 @@ class MujocoEyes:
   <asset>
     <texture name="sky" type="skybox" builtin="flat" rgb1="1 1 1" rgb2="1 1 1" width="8" height="8"/>
     {"".join(assets)}
+    {world_assets}
   </asset>
   <worldbody>
     <light directional="true" dir="0.3 0.2 -1" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
@@ -286,6 +292,7 @@ class MujocoEyes:
       <geom type="box" size="{_fmt(FLOOR_HALF)}" rgba="{_fmt(FLOOR_RGBA)}"/>
     </body>
     {"".join(bodies)}
+    {world_bodies}
     <body name="eye" mocap="true"><camera name="eye" fovy="{float(fov_deg)}"/></body>
   </worldbody>
 </mujoco>"""
@@ -294,7 +301,8 @@ class MujocoEyes:
         self.link_mocap = np.array([m.body_mocapid[m.body(f"link{k}").id] for k in range(len(self.links))])
         self.floor_mocap = int(m.body_mocapid[m.body("floor").id])
         self.eye_mocap = int(m.body_mocapid[m.body("eye").id])
-        self.link_geoms = np.flatnonzero(m.geom_bodyid != m.body("floor").id)  # in `owner` order
+        link_bodies = [m.body(f"link{k}").id for k in range(len(self.links))]
+        self.link_geoms = np.flatnonzero(np.isin(m.geom_bodyid, link_bodies))  # in `owner` order
         self.geom_owner = np.array(owner, dtype=int)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[_HIDDEN_GROUP] = 0
@@ -305,13 +313,19 @@ class MujocoEyes:
         self.seg_lut = np.full(m.ngeom + 1, -1, dtype=np.int64)
         self.seg_lut[1 + self.link_geoms] = [robot + ((self.links[k] + 1) << 24) for k in self.geom_owner]
         self.floor_geom = int(np.flatnonzero(m.geom_bodyid == m.body("floor").id)[0])
+        # with a world, the floor box is not drawn: the world's mattress (or room floor) is the support seen
+        self.support_geoms = [self.floor_geom]
+        if self.world is not None:
+            m.geom_group[self.floor_geom] = _HIDDEN_GROUP
+            self.support_geoms = [m.geom(n).id for n in ("world_mattress", "world_floor")
+                                  if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0][:1]  # fmt: skip
         self.images = 0
         self._eye_quat = np.zeros(4)
 
     def set_floor(self, body: int | None, top: float | None = None) -> None:
         """The floor box (PyBullet body id `body`, top at world z `top`), or none."""
         self.data.mocap_pos[self.floor_mocap] = [0.0, 0.0, (top - FLOOR_HALF[2]) if body is not None else -100.0]
-        self.seg_lut[1 + self.floor_geom] = body if body is not None else -1
+        self.seg_lut[1 + np.array(self.support_geoms, dtype=int)] = body if body is not None else -1
 
     def render(self, poses: tuple[np.ndarray, np.ndarray], cam: np.ndarray, rot: np.ndarray,
                show: np.ndarray | None = None, segmentation: bool = False):  # fmt: skip
