@@ -36,3 +36,24 @@ def test_emfant_fits_real_captures_as_measured(name, tmp_path):
     assert report["mae_position_mm"] < position, report["per_keypoint_mae_mm"]
     assert report["mae_orientation_deg"] < orientation
     assert report["fit_floor"]["above_floor_mm"] < above_floor
+
+
+@pytest.mark.slow
+def test_jitter_added_to_a_real_capture_goes_to_the_fit_floor(tmp_path):
+    """The fit floor tells the data's noise from the model's limits: white noise of 6 mm per coordinate on
+    c3d-qualisys (mean 9.6 mm per keypoint) raised EMFANT's residual 3.4 -> 10.4 mm and its floor 1.2 -> 9.4 mm,
+    and the residual above the floor did not grow (2.2 -> 0.9 mm; docs/benchmarks/real-data.md)."""
+    import numpy as np
+
+    capture = BY_NAME["c3d-qualisys"]
+    if not capture.available():
+        unavailable(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
+    clean = capture.load().slice(0, 300)
+    noisy = clean.slice(0, clean.n_frames)
+    noisy.positions = clean.positions + np.random.default_rng(0).normal(0.0, 0.006, clean.positions.shape)
+    floors = {}
+    for name, session in (("clean", clean), ("noisy", noisy)):
+        report = run_retarget(session, "emfant", tmp_path / name, modalities=["proprioception"], age_months=24.0)
+        floors[name] = report["fit_floor"]
+    assert floors["noisy"]["floor_mm"] > floors["clean"]["floor_mm"] + 6.0
+    assert floors["noisy"]["above_floor_mm"] < floors["clean"]["above_floor_mm"] + 0.5
