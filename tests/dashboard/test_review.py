@@ -137,3 +137,34 @@ def test_a_review_exports_and_re_imports_to_the_same_episodes(served, mimo_job, 
     if fmt == "plain":  # the plain CSV keeps hand regard too
         assert sum(e["kind"] == "hand_regard" for e in back["events"]) == 1
     assert other_lab == 404
+
+
+def test_agreement_bars_show_the_manual_and_detected_distributions(served, page, mimo_job):
+    job_id, _ = mimo_job
+    csv = b"limb,location,onset,offset,behaviour\nLH,5L,1.0,1.4,touch\nLH,3L,2.0,2.5,touch\nRH,3R,3.0,3.4,touch\n"
+    with served.client() as api:
+        job = api.get(f"/api/v1/jobs/{job_id}").json()
+        manual = api.post(f"/api/v1/sessions/{job['session_id']}/codings", files={"files": ("manual-fig5.csv", csv)},
+                          data={"source": "manual"}).json()
+        newest = api.get(f"/api/v1/sessions/{job['session_id']}/codings", params={"source": "manual", "limit": 1}).json()
+    assert newest["data"][0]["id"] == manual["id"]
+    page.goto(f"{served.url}/dashboard/#/jobs/{job_id}")
+    enter_key(page, served.key)
+    page.wait_for(READY, timeout=60)
+    page.wait_for("document.querySelectorAll('#agreement [data-group]').length > 0")
+    bars = page.eval("[...document.querySelectorAll('#agreement .agreement-bar')].map(b => [b.closest('[data-hand]').dataset.hand,"
+                     " b.dataset.group, b.dataset.region, +b.dataset.value, b.firstChild.getBoundingClientRect().width"
+                     " / b.getBoundingClientRect().width])")
+    detected = job["report"]["annotations"]["self_touch"]["distribution"]
+    seen = {(hand, group, region): (value, width) for hand, group, region, value, width in bars}
+    for hand in ("LH", "RH"):
+        for region, value in manual["distribution"][hand].items():
+            shown, width = seen[(hand, "manual", region)]
+            assert shown == pytest.approx(value) and width == pytest.approx(value, abs=0.02)  # drawn to scale
+        for region, value in detected[hand].items():
+            assert seen[(hand, "detected", region)][0] == pytest.approx(value)
+        tv = 0.5 * sum(abs(detected[hand][r] - manual["distribution"][hand][r]) for r in detected[hand])
+        shown_tv = float(page.eval(f"document.querySelector('#agreement [data-tv={hand}]').innerText"))
+        assert shown_tv == pytest.approx(tv, abs=0.006)
+    assert manual["distribution"]["LH"]["torso"] == pytest.approx(0.5)
+    assert page.problems() == []

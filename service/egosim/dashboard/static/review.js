@@ -8,6 +8,7 @@ import { h, num, shortId, when } from "./dom.js";
 
 const LIMBS = { self_touch: ["LH", "RH", "LF", "RF"], hand_regard: ["LH", "RH"] };
 const REVIEWER = "egosim.reviewer";
+const REGIONS = ["head", "torso", "left_arm", "right_arm", "left_leg", "right_leg"];
 
 function csvCell(value) {
   const text = value == null ? "" : String(value);
@@ -120,6 +121,47 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
           `review-${job.id.slice(0, 8)}-${fmt}.${fmt === "plain" ? "csv" : "zip"}`).catch(ctx.showError) }, label)]));
   }
   if (saved) showExports(saved.id);
+
+  // Agreement with the session's newest manual coding: per hand, the share of touch episodes whose first
+  // location lies in each region (the seed paper's Figure 5), detected / reviewed / manual side by side.
+  const agreement = h("div", { id: "agreement" });
+  async function showAgreement() {
+    let manual = null;
+    try {
+      const sets = await api(`/sessions/${encodeURIComponent(job.session_id)}/codings?source=manual&limit=1`);
+      manual = sets.data[0] || null;
+    } catch (err) {
+      ctx.showError(err);
+      return;
+    }
+    const detected = job.report?.annotations?.self_touch?.distribution;
+    if (!manual || !detected) {
+      agreement.replaceChildren(h("p", { class: "hint" }, manual ? "" : "Upload a manual coding of this session " +
+        "(POST /api/v1/sessions/{id}/codings) to see how the detected touches agree with it."));
+      return;
+    }
+    const groups = [["detected", detected, "#0072B2"], ...(saved ? [["reviewed", saved.distribution, "#009E73"]] : []),
+      ["manual", manual.distribution, "#E69F00"]];
+    const tv = (a, b) => 0.5 * REGIONS.reduce((sum, r) => sum + Math.abs((a?.[r] || 0) - (b?.[r] || 0)), 0);
+    agreement.replaceChildren(
+      h("h3", {}, `Agreement with the manual coding ${shortId(manual.id)}`),
+      h("p", { class: "hint" }, "Share of each hand's touch episodes by the region first touched (%). " +
+        "Total variation: 0 the same distribution, 1 none in common."),
+      h("div", { class: "agreement" }, ["LH", "RH"].map((hand) => h("figure", { class: "agreement-hand", "data-hand": hand },
+        h("figcaption", {}, `${hand === "LH" ? "Left" : "Right"} hand · total variation detected–manual `,
+          h("strong", { "data-tv": hand }, num(tv(detected[hand], manual.distribution[hand]), 2))),
+        REGIONS.map((region) => h("div", { class: "agreement-row" },
+          h("span", { class: "agreement-label" }, region.replace("_", " ")),
+          h("span", { class: "agreement-bars" }, groups.map(([name, dist, colour]) => {
+            const value = dist?.[hand]?.[region] || 0;
+            return h("span", { class: "agreement-bar", "data-group": name, "data-region": region, "data-value": String(value),
+              title: `${name}: ${num(100 * value, 0)} %` },
+              h("span", { class: "agreement-fill", style: { width: `${Math.round(100 * value)}%`, background: colour } }),
+              h("span", { class: "agreement-value" }, `${num(100 * value, 0)}`));
+          }))))))),
+      h("p", { class: "legend" }, groups.map(([name, , colour]) => [h("span", { class: "swatch", style: { background: colour } }), ` ${name} `])));
+  }
+  showAgreement();
   section.append(
     h("h3", { id: "episodes-heading" }, `Episodes to review (${rows.length})`),
     h("p", { class: "hint" }, "Check each detected episode against the eye images and the 3D view (Go), keep or reject " +
@@ -134,7 +176,7 @@ export async function renderReview(ctx, job, view, { seek, frameOf, currentTime 
       h("button", { type: "button", class: "secondary", id: "review-add-touch", onclick: () => add("self_touch") }, "Add a missed self-touch here"),
       h("button", { type: "button", class: "secondary", id: "review-add-regard", onclick: () => add("hand_regard") }, "Add a missed hand regard here"),
       h("label", { for: "review-name" }, "Reviewer"), reviewer, saveButton),
-    status, exports);
+    status, exports, agreement);
   redraw();
   return section;
 }
