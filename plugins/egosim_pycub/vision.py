@@ -231,7 +231,8 @@ class MujocoEyes:
     Every link with visual meshes (`links`, link indices, as `FrustumCuller` lists them) becomes a mocap body
     holding its meshes at their `<visual><origin>`, with the URDF colours; the floor is a box like the replay's.
     Before each image the bodies take the link frames PyBullet computed (`render`'s `frames`), so the image is
-    the simulated robot's own view of its body and the floor. Links `show` marks out of view are moved to a geom
+    the simulated robot's own view of its body and the floor; with a `world` (`egosim.world`: crib, room, mobile)
+    that scene is drawn around the robot instead of the floor box. Links `show` marks out of view are moved to a geom
     group that is not drawn. The scene is lit by a headlight and a light from above; no shadows, reflections,
     skybox or multisampling (software GL spends most of its time on them). The background is white, as
     TinyRenderer's. The segmentation mask uses PyBullet's encoding (body + ((link + 1) << 24), −1 for nothing).

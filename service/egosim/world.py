@@ -304,7 +304,7 @@ def _toys(centre: np.ndarray, yaw: float, top: float, crib: bool) -> list[Geom]:
 
 
 def _caregiver(centre: np.ndarray, yaw: float, top: float) -> list[Geom]:
-    """A seated adult stand-in 0.9 m in front of the body: torso, head, thighs (capsules), facing it."""
+    """A seated adult stand-in 0.9 m in front of the body, facing it: torso (a capsule), head, lap (a box)."""
     cx, cy = float(centre[0]), float(centre[1])
     px, py = _rot(yaw, 0.9, 0.0)
     x, y = cx + px, cy + py
@@ -314,8 +314,8 @@ def _caregiver(centre: np.ndarray, yaw: float, top: float) -> list[Geom]:
     return [
         Geom("world_caregiver_torso", "capsule", (0.16, 0.22), (x, y, top + 0.42), shirt, "caregiver"),
         Geom("world_caregiver_head", "sphere", (0.11,), (x, y, top + 0.92), skin, "caregiver"),
-        Geom("world_caregiver_thighs", "capsule", (0.08, 0.2), (x + tx, y + ty, top + 0.10), trousers, "caregiver",
-             (0.0, math.pi / 2, face)),
+        Geom("world_caregiver_lap", "box", (0.22, 0.17, 0.08), (x + tx, y + ty, top + 0.08), trousers, "caregiver",
+             (0.0, 0.0, face)),
     ]  # fmt: skip
 
 
