@@ -64,7 +64,7 @@ MANIFEST = Manifest(
         Option("vision_renderer", "mujoco", '"mujoco": the same meshes in MuJoCo\'s OpenGL renderer (~2.5x cheaper '
                'than TinyRenderer on llvmpipe); "tiny": PyBullet\'s CPU TinyRenderer; "egl": PyBullet\'s EGL '
                "plugin; TinyRenderer when the others fail", choices=("mujoco", "tiny", "egl")),
-        Option("world", "nursery", 'the scene the eyes see (egosim.world; drawn by the "mujoco" renderer only): '
+        Option("world", "nursery", 'the scene the eyes see (egosim.world; every renderer draws it): '
                '"nursery" (a crib when the body stays on its mattress, else a room\'s floor), "crib", "floor" (a room, '
                'toys, a caregiver stand-in), "none" (the floor box only; also without the floor)',
                choices=("nursery", "crib", "floor", "none")),

@@ -28,7 +28,16 @@ from .contacts import ContactFinder
 from .kinematics import BODY_JOINTS, EYE_JOINTS, IcubKinematics
 from .mattress import UndersideSampler, link_loads, rest_on_mattress, robot_weight
 from .skin import Skin
-from .vision import EyeCameras, FrustumCuller, HandViews, MujocoEyes, anaglyph, load_renderer, visual_boxes
+from .vision import (
+    EyeCameras,
+    FrustumCuller,
+    HandViews,
+    MujocoEyes,
+    anaglyph,
+    load_renderer,
+    pybullet_world,
+    visual_boxes,
+)
 
 FIXATE_LINK = {"left_hand": "l_hand", "right_hand": "r_hand"}
 _SKIP_TF = ("thumb", "index", "middle", "ring", "little", "_dh_frame")
@@ -44,7 +53,7 @@ class Replayer:
         # The EGL plugin only draws bodies loaded after it, so it is loaded first (TinyRenderer needs nothing).
         self._renderer = load_renderer(pb, self.client, str(self.options.get("vision_renderer", "tiny")))
         # Visual meshes only feed the eye cameras: vertex-clustered copies render ~3x faster (see `meshes`).
-        visual_cell = float(self.options.get("vision_mesh_mm", 0.0)) / 1000.0
+        visual_cell = self._visual_cell = float(self.options.get("vision_mesh_mm", 0.0)) / 1000.0
         # The fingers are held at 0 (nothing observes them): rigid, they leave the dynamics 35 instead of 75 DOF.
         self._urdf_dir = data.write_pybullet_urdf(files, visual_cell=visual_cell, rigid_fingers=True).parent
         self.robot = pb.loadURDF(
@@ -68,6 +77,7 @@ class Replayer:
         self.body_ids = [self.joint_index[j] for j in BODY_JOINTS]
         self.tf_links = [n for n in self.link_index if not any(s in n for s in _SKIP_TF)]
         self.floor: int | None = None
+        self._world_bodies: list[int] = []  # the eyes' world for TinyRenderer / EGL (visual-only bodies)
         self._sampler: UndersideSampler | None = None  # the robot's underside on the mattress, built on first use
         # the eyes render only the links whose visual box reaches their view (`vision.FrustumCuller`)
         self.culler = FrustumCuller(
@@ -92,6 +102,9 @@ class Replayer:
             scene.close()
         self._scene = None
         try:
+            # written again first: MuJoCo reads the meshes now, and the process-wide simplified copies the URDF
+            # names may have been removed since the robot was loaded (they are made again then)
+            data.write_pybullet_urdf(self.files, self._urdf_dir, visual_cell=self._visual_cell, rigid_fingers=True)
             self._scene = MujocoEyes(self._urdf_dir / "icub_full_pybullet.urdf", self.culler.links, self.link_index,
                                      self.robot, width, height, fov_deg, world)  # fmt: skip
         except Exception as exc:  # no OpenGL for MuJoCo here (or it refused the meshes): TinyRenderer instead
@@ -201,6 +214,8 @@ class Replayer:
         if self.floor is not None:
             pb.removeBody(self.floor, physicsClientId=c)
             self.floor = None
+        while self._world_bodies:  # the last replay's world for TinyRenderer / EGL
+            pb.removeBody(self._world_bodies.pop(), physicsClientId=c)
         if o["floor"] and o["mattress"]:
             t6 = time.perf_counter()
             resting, sampler = self._rest_on_mattress(retargeted, fps)
@@ -224,7 +239,7 @@ class Replayer:
             skin = Skin(pb, c, self.robot, self.link_index, self.files.skin_clouds, float(o["skin_radius"]),
                         bool(o["self_touch_only"]), other_bodies=(self.floor,) if self.floor is not None else (),
                         surface=(self.floor, floor_h) if self.floor is not None else None)  # fmt: skip
-        cams = scene = None
+        cams = scene = world = None
         if want & {"vision", "touch"} or o["fixate"] != "none":  # touch too: hand regard needs the eyes' poses
             if "vision" in want or o["fixate"] != "none":
                 world = self._world(retargeted, floor_h, roots)
@@ -232,6 +247,8 @@ class Replayer:
                                         world)  # fmt: skip
             if scene is not None:
                 scene.set_floor(self.floor, floor_h)
+            elif world is not None and "vision" in want:  # TinyRenderer / EGL: the world as visual-only bodies
+                self._world_bodies = pybullet_world(pb, c, world, self._urdf_dir)
             cams = EyeCameras(pb, c, self.robot, self.link_index, self.joint_index, int(o["vision_width"]),
                               int(o["vision_height"]), float(o["vision_fov_deg"]), self.limits,
                               renderer=self._renderer[0], culler=self.culler, scene=scene)  # fmt: skip
@@ -386,9 +403,7 @@ class Replayer:
                     "vision_seconds": round(t_vis, 3),
                     "vision_renderer": renderer_name,
                     "vision_mesh_mm": float(o["vision_mesh_mm"]),
-                    # the world is drawn by the MuJoCo eyes only (TinyRenderer and EGL see the floor box)
-                    "world": scene.world.summary() if scene is not None and scene.world is not None
-                    else {"world": "none"},
+                    "world": world.summary() if world is not None else {"world": "none"},
                 }
             )
             if self._renderer[2] or self._scene_warning:

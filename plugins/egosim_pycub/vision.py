@@ -368,6 +368,41 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.9g}" for v in values)
 
 
+def pybullet_world(pb, client: int, world: World, folder: Path) -> list[int]:
+    """The `world`'s geoms as visual-only PyBullet bodies (no collision shape: rays, contacts and the skin never
+    meet them), for TinyRenderer and the EGL plugin; its checker textures written as PNGs into `folder`. Returns
+    the body ids (remove them with `removeBody`)."""
+    from PIL import Image
+
+    textures = {}
+    for t in world.textures:
+        checks = (np.indices((8, 8)).sum(axis=0) % 2).astype(bool)[..., None]
+        img = np.where(checks, np.array(t.rgb1) * 255, np.array(t.rgb2) * 255).astype(np.uint8)
+        path = folder / f"{t.name}.png"
+        Image.fromarray(img).resize((64, 64), Image.NEAREST).save(path)
+        textures[t.name] = pb.loadTexture(str(path), physicsClientId=client)
+    bodies = []
+    for g in world.geoms:
+        colour = list(g.rgba) if g.texture is None else [1.0, 1.0, 1.0, 1.0]
+        if g.kind == "box":
+            shape = {"shapeType": pb.GEOM_BOX, "halfExtents": list(g.size)}
+        elif g.kind == "sphere":
+            shape = {"shapeType": pb.GEOM_SPHERE, "radius": g.size[0]}
+        elif g.kind in ("cylinder", "capsule"):
+            shape = {"shapeType": pb.GEOM_CYLINDER if g.kind == "cylinder" else pb.GEOM_CAPSULE, "radius": g.size[0],
+                     "length": 2 * g.size[1]}  # fmt: skip
+        else:  # mesh
+            shape = {"shapeType": pb.GEOM_MESH, "vertices": np.asarray(g.vertices).tolist(),
+                     "indices": np.asarray(g.faces).ravel().tolist()}  # fmt: skip
+        visual = pb.createVisualShape(rgbaColor=colour, physicsClientId=client, **shape)
+        body = pb.createMultiBody(0, -1, visual, list(g.pos), pb.getQuaternionFromEuler(g.euler),
+                                  physicsClientId=client)  # fmt: skip
+        if g.texture is not None:
+            pb.changeVisualShape(body, -1, textureUniqueId=textures[g.texture], physicsClientId=client)
+        bodies.append(body)
+    return bodies
+
+
 class EyeCameras:
     """Renders both eyes of a PyBullet robot; `fixate(target)` turns eyes_tilt and the two pans towards a point."""
 

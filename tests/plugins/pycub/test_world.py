@@ -100,3 +100,12 @@ def test_world_none_builds_the_old_eye_scene(replayer):
     m = scene.model
     assert not any(m.geom(g).name.startswith("world_") for g in range(m.ngeom))
     assert m.geom_group[scene.floor_geom] == 0 and scene.support_geoms == [scene.floor_geom]
+
+
+def test_tinyrenderer_draws_the_world_too(kin, tmp_path):
+    details, images = _replay(kin, tmp_path, vision_renderer="tiny")
+    assert details["vision_renderer"] == "tiny" and details["world"]["world"] == "crib"
+    assert len(images) == 16 and np.mean([image_structure(i) for i in images]) >= 0.95
+    (tmp_path / "none").mkdir()
+    _details, old = _replay(kin, tmp_path / "none", vision_renderer="tiny", world="none")
+    assert np.mean([image_structure(i) for i in old]) < np.mean([image_structure(i) for i in images])
