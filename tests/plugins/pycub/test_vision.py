@@ -273,3 +273,24 @@ def test_mujoco_failure_falls_back_to_tinyrenderer_with_a_warning(files, kin, mo
         assert "MuJoCo" in rep._scene_warning and "TinyRenderer" in rep._scene_warning
     finally:
         rep.close()
+
+
+def test_mujoco_eyes_are_built_after_the_simplified_meshes_were_removed(files, kin):
+    """MuJoCo reads the meshes when vision first runs, maybe long after the robot was loaded: the process-wide
+    simplified copies the URDF names are made again if someone removed them meanwhile."""
+    import shutil
+
+    from egosim_pycub import data
+    from egosim_pycub.manifest import MANIFEST
+    from egosim_pycub.replay import Replayer
+
+    rep = Replayer(files, kin, MANIFEST.default_options)
+    try:
+        shutil.rmtree(data._simplified_dir())
+        scene = rep._eye_scene(64, 48, 55.7)
+        if scene is None:
+            assert "opening file" not in (rep._scene_warning or "")
+            unavailable(f"MuJoCo cannot render here: {rep._scene_warning}")
+        assert scene.model.nmesh > 50
+    finally:
+        rep.close()
