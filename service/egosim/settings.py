@@ -29,6 +29,9 @@ class Settings(BaseSettings):
     #: upgrade the database schema on start; when false an old schema makes the service refuse to start
     auto_migrate: bool = True
     max_upload_bytes: int = Field(512 * 1024 * 1024, gt=0, description="largest accepted session upload")
+    #: largest upload of videos (all videos and the calibration of one POST /sessions together): 4 GiB holds a
+    #: 10-minute 1080p clip at up to ~55 Mbit/s (phones record 1080p30 at ~17 Mbit/s, 1080p60 at ~25-30)
+    max_video_upload_bytes: int = Field(4 * 1024**3, gt=0, description="largest accepted video upload (all files)")
     #: API processes of `egosim serve` (uvicorn workers sharing the port)
     api_processes: int = Field(1, ge=1, le=64)
     #: delete a finished job's artifacts this many days after it finished (unset: keep them; egosim.jobs.housekeeping)

@@ -74,7 +74,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True) -> Fa
     # outermost last: KeyPolicy (400 query key / 429 failed keys, no DB) → Backpressure → BodySizeLimit → ApiKeyGuard
     app.state.auth_limiter = limiter = FailedKeyLimiter(settings.auth_fail_limit, settings.auth_fail_window_s)
     app.add_middleware(ApiKeyGuard, limiter=limiter)  # runs after the size check: a refused key never makes us read a body
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes, video_max_bytes=settings.max_video_upload_bytes)
     app.add_middleware(Backpressure, max_in_flight=settings.api_max_in_flight,
                        queue_timeout_s=settings.api_queue_timeout_s, max_queued=settings.api_max_queued)
     app.add_middleware(KeyPolicy, limiter=limiter)

@@ -16,10 +16,16 @@ class _TooLarge(HTTPException):
         super().__init__(status_code=413, detail=detail)
 
 
+#: the route that takes videos: its body may be as large as EGOSIM_MAX_VIDEO_UPLOAD_BYTES (the route itself holds a
+#: keypoint file to EGOSIM_MAX_UPLOAD_BYTES)
+VIDEO_UPLOAD_PATH = "/api/v1/sessions"
+
+
 class BodySizeLimit:
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, video_max_bytes: int | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.video_max_bytes = max(video_max_bytes or 0, max_bytes)
 
     async def _reject(self, send: Send, detail: str, status: int = 413) -> None:
         body = json.dumps({"detail": detail}).encode()
@@ -33,6 +39,10 @@ class BodySizeLimit:
             return
         limit = self.max_bytes
         message = f"request body is larger than the server's limit of {limit} bytes (EGOSIM_MAX_UPLOAD_BYTES)"
+        if scope.get("method") == "POST" and scope.get("path", "").rstrip("/") == VIDEO_UPLOAD_PATH:
+            limit = self.video_max_bytes
+            message = (f"request body is larger than the server's limit of {limit} bytes for uploads "
+                       "(EGOSIM_MAX_VIDEO_UPLOAD_BYTES for videos, EGOSIM_MAX_UPLOAD_BYTES for keypoint files)")
         for name, value in scope["headers"]:
             if name == b"content-length":
                 try:

@@ -63,6 +63,12 @@ class SessionOut(_Out):
     def _no_notes(cls, value: Any) -> Any:
         return [] if value is None else value  # sessions uploaded before notes were stored
 
+    status: Literal["ready", "processing", "failed"] = Field(
+        "ready", description="processing: uploaded as videos, its pose job (job_id) is turning them into 3D keypoints; "
+                             "failed: that job failed or was cancelled (error says why); only ready sessions take jobs")
+    error: WireText | None = Field(None, description="why the session's pose job failed")
+    job_id: str | None = Field(None, description="the pose job of a session uploaded as videos")
+
 
 class SessionCreated(SessionOut):
     duplicate: bool = Field(False, description="true when the same file (and import options) was uploaded before")
@@ -121,8 +127,9 @@ class JobOut(_Out):
     finished_at: datetime | None = None
     duration_s: float | None = None
     coding_id: str | None = Field(None, description="the coding the job was compared with, if any")
-    kind: Literal["retarget", "analysis"] = Field(
-        "retarget", description="analysis: an analysis job (GET /analyses/{id}); its session is its first input's"
+    kind: Literal["retarget", "analysis", "pose"] = Field(
+        "retarget", description="analysis: an analysis job (GET /analyses/{id}); its session is its first input's. "
+                                "pose: uploaded videos -> its session's 3D keypoints (docs/video.md)"
     )
 
 

@@ -77,6 +77,10 @@ class SessionRecord(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
     #: the importer's notes (units guessed, axes, derived midpoints, a defaulted age); NULL before migration 0005
     notes: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    #: "ready" (its canonical 3D file is stored) or "processing" (uploaded as videos: its pose job writes the file
+    #: and sets "ready"; while that job is queued, running, failed or cancelled the API reports the job's state,
+    #: egosim.jobs.pose.session_states). Migration 0006.
+    status: Mapped[str] = mapped_column(String(16), default="ready", server_default="ready")
 
 
 class Job(Base):
@@ -113,8 +117,8 @@ class Job(Base):
     #: against the same one). No ON DELETE rule: SQLite does not reflect one on a column added later, so deleting
     #: a coding clears this first (api.routes.annotations). use_alter: annotation_sets.job_id points back here.
     coding_id: Mapped[str | None] = mapped_column(ForeignKey("annotation_sets.id", use_alter=True), nullable=True)
-    #: "retarget" (one session on one embodiment) or "analysis" (an analysis over other jobs: the `analyses` row
-    #: says which); both run through the same claim / heartbeat / attempt machinery (egosim.jobs.runner)
+    #: "retarget" (one session on one embodiment), "analysis" (an analysis over other jobs: the `analyses` row
+    #: says which) or "pose" (uploaded videos -> the session's 3D file: egosim.jobs.pose); all run through the same claim / heartbeat / attempt machinery (egosim.jobs.runner)
     kind: Mapped[str] = mapped_column(String(16), default="retarget", server_default="retarget")
 
 
@@ -235,7 +239,7 @@ class AnnotationEvent(Base):
     data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
 
 
-JOB_KINDS = ("retarget", "analysis")
+JOB_KINDS = ("retarget", "analysis", "pose")
 
 
 class Batch(Base):

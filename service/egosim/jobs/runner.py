@@ -225,6 +225,10 @@ def _execute(ctx: JobContext, job_id: str, workspace, run: _Run) -> dict[str, An
         from egosim.jobs.analysis import execute_analysis
 
         return execute_analysis(ctx, job_id, workspace, run.progress)
+    if kind == "pose":  # uploaded videos -> the session's 3D keypoints (egosim.jobs.pose)
+        from egosim.jobs.pose import execute_pose
+
+        return execute_pose(ctx, job_id, workspace, run.progress)
     with ctx.db.session() as db:
         job = db.get(Job, job_id)
         record = db.get(SessionRecord, job.session_id) if job else None
@@ -280,9 +284,19 @@ def _commit(ctx: JobContext, job_id: str, attempt: int, workspace, report: dict[
             return "cancelled"
         if job.kind == "analysis":  # no report rows: its result is the job's report and its files
             record_artifacts(db, job_id, files)
+        elif job.kind == "pose":  # and its session becomes ready, in the same transaction
+            from egosim.jobs.pose import record_pose_result
+
+            record_artifacts(db, job_id, files)
+            record_pose_result(db, job_id, report)
         else:
             record_results(db, job_id, job.lab_id, report, files, workspace)
         # The publish (a rename; the manifest object for object storage) happens while the job row is locked by
         # the UPDATE above: if it fails, nothing is recorded.
         ctx.storage.commit_job(job_id, workspace)
+        kind = job.kind
+    if kind == "pose":
+        from egosim.jobs.pose import discard_inputs
+
+        discard_inputs(ctx, job_id)
     return "succeeded"

@@ -170,6 +170,29 @@ class Storage(abc.ABC):
         session id) or "jobs", each id with anything stored and when it was last written (naive UTC)."""
 
     # -- backend-neutral access (what the API and the job runner use) ---------------------------------------
+    # A session uploaded as videos keeps its source files (videos, calibration) until its pose job has made the 3D
+    # file (egosim.jobs.pose). They are stored as a file set of the session under the session's own id, through the
+    # codings' machinery: published whole, deleted with the session (delete_codings), orphans swept with it
+    # (housekeeping's "codings"); annotation sets have ids of their own, so nothing lists them as a coding.
+    def put_inputs(self, session_id: str, folder: Path) -> str:
+        """Move a folder of a session's source files (safe names only) into storage; returns its key."""
+        return self.put_coding(session_id, session_id, folder)
+
+    @contextlib.contextmanager
+    def local_inputs(self, key: str) -> Iterator[list[Path]]:
+        """Local paths of a session's stored source files for the duration of the block (the stored files here;
+        copies in local scratch, removed afterwards, for object storage)."""
+        paths = self.coding_files(key)
+        try:
+            yield paths
+        finally:
+            if self.kind != "local":
+                for folder in {p.parent for p in paths}:
+                    shutil.rmtree(folder, ignore_errors=True)
+
+    def delete_inputs(self, key: str) -> None:
+        self.delete_coding(key)
+
     @contextlib.contextmanager
     def local_session(self, key: str) -> Iterator[Path]:
         """A local file of the stored session for the duration of the block (the stored file itself here; a

@@ -60,7 +60,8 @@ def _validate(body: JobCreate) -> None:
     "",
     status_code=202,
     response_model=JobCreated,
-    responses={**_ERRORS, 409: {"model": Problem, "description": "the session or coding was deleted meanwhile"},
+    responses={**_ERRORS, 409: {"model": Problem, "description": "the session or coding was deleted meanwhile, or "
+                                                          "the session is not ready (its videos are processing)"},
                422: {"model": Problem, "description": "unknown embodiment, modality or option"},
                503: {"model": Problem, "description": "the job queue is unreachable"}},
 )
@@ -87,6 +88,10 @@ def build_job(db: DbDep, ctx: ContextDep, lab_id: str, session: SessionRecord, b
     """A validated retarget job row for `body` on `session` (an owned session), not yet added: POST /jobs and
     the batches' fan-out (api.routes.batches) make jobs the same way."""
     _validate(body)
+    if session.status != "ready":  # uploaded as videos, its pose job has not made the 3D keypoints (yet)
+        from egosim.jobs.pose import not_ready_detail
+
+        raise HTTPException(status_code=409, detail=not_ready_detail(db, session))
     if body.frames and body.frames.start is not None and body.frames.start >= session.frames:
         raise InputError(f"frames.start {body.frames.start} is past the session's {session.frames} frames")
     from egosim.api.routes.annotations import coding_for_job  # that module builds on this one

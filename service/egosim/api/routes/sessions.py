@@ -16,7 +16,7 @@ from fastapi import APIRouter, File, Form, HTTPException, Response, UploadFile
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 
-from egosim.api.deps import ContextDep, DbDep, LabDep, LimitQuery, OffsetQuery, page
+from egosim.api.deps import ContextDep, DbDep, DispatcherDep, LabDep, LimitQuery, OffsetQuery, page
 from egosim.api.schemas import Problem, SessionCreated, SessionList, SessionOut
 from egosim.db.models import Job, SessionRecord, new_id
 from egosim.errors import InputError
@@ -30,10 +30,11 @@ _SUFFIX = re.compile(r"^\.[A-Za-z0-9]{1,10}$")
 _ID = re.compile(r"[0-9a-f]{32}")
 _ERRORS = {401: {"model": Problem}, 404: {"model": Problem}}
 _UPLOAD_ERRORS = {
+    202: {"model": SessionCreated, "description": "videos accepted: the session is processing (its pose job, job_id)"},
     400: {"model": Problem, "description": "the file cannot be read"},
     401: {"model": Problem},
-    413: {"model": Problem, "description": "larger than EGOSIM_MAX_UPLOAD_BYTES"},
-    415: {"model": Problem, "description": "unsupported input format"},
+    413: {"model": Problem, "description": "larger than EGOSIM_MAX_UPLOAD_BYTES (videos: EGOSIM_MAX_VIDEO_UPLOAD_BYTES)"},
+    415: {"model": Problem, "description": "unsupported input format, or a video that cannot be decoded"},
     422: {"model": Problem, "description": "the file holds no usable session, or bad form fields"},
 }
 
@@ -144,23 +145,47 @@ def _import(
     status_code=201,
     response_model=SessionCreated,
     responses=_UPLOAD_ERRORS,
-    summary="Upload a keypoint session (any supported format)",
+    summary="Upload a keypoint session (any supported format), or videos to turn into one",
 )
 def upload_session(
     lab: LabDep,
     ctx: ContextDep,
     db: DbDep,
-    file: Annotated[UploadFile, File(description="the session file (format auto-detected)")],
+    dispatcher: DispatcherDep,
+    response: Response,
+    file: Annotated[UploadFile | None, File(description="the session file (format auto-detected), or one video")] = None,
     format: Annotated[str | None, Form(max_length=64, description="override format detection")] = None,
     fps: Annotated[float | None, Form(gt=0, le=10000)] = None,
     age_months: Annotated[float | None, Form(ge=0, le=240)] = None,
     name: Annotated[str | None, Form(max_length=300)] = None,
+    videos: Annotated[list[UploadFile] | None, File(description="videos, one per camera (named after the "
+                                                                "calibration's cameras): answered 202, processing")] = None,
+    calibration: Annotated[UploadFile | None, File(description="the cameras' calibration (Pose2Sim/Anipose TOML or "
+                                                               "egosim JSON): needed for 2+ videos")] = None,
+    estimator: Annotated[str | None, Form(max_length=100, description="videos: pose estimator (default mediapipe)")] = None,
+    camera: Annotated[str | None, Form(max_length=100, description="one video: its camera in the calibration")] = None,
 ) -> SessionCreated:
     folder = ctx.storage.upload_dir / uuid.uuid4().hex
     try:
+        from egosim.video.decode import is_video_path
+
+        if videos or calibration is not None or (file is not None and is_video_path(file.filename or "")):
+            from egosim.api.video_uploads import create_video_session
+
+            response.status_code = 202  # a session made by a pose job (egosim.jobs.pose), docs/video.md
+            return create_video_session(ctx, db, dispatcher, lab.id, folder, [*([file] if file else []), *(videos or [])],
+                                        calibration, estimator=estimator, camera=camera, fps=fps, age_months=age_months,
+                                        name=name)  # fmt: skip
+        if file is None:
+            raise InputError("send the session as file= (a keypoint file or one video), or videos as videos=")
+        if estimator is not None or camera is not None:
+            raise InputError("estimator= and camera= are for videos; this is a keypoint file")
         source, content_sha, size = _spool(file, folder)
         if size == 0:
             raise InputError("the uploaded file is empty", http_status=400)
+        if size > ctx.settings.max_upload_bytes:  # the body limit of this route is the videos' (limits.BodySizeLimit)
+            raise InputError(f"the file is larger than the server's limit of {ctx.settings.max_upload_bytes} bytes for "
+                             "keypoint sessions (EGOSIM_MAX_UPLOAD_BYTES)", http_status=413)  # fmt: skip
         params = json.dumps({"format": format, "fps": fps, "age_months": age_months}, sort_keys=True)
         upload_key = hashlib.sha256(f"{content_sha}\n{params}".encode()).hexdigest()
         existing = db.scalar(select(SessionRecord).where(SessionRecord.lab_id == lab.id, SessionRecord.upload_key == upload_key))
@@ -202,7 +227,11 @@ def list_sessions(
 ) -> SessionList:
     base = select(SessionRecord).where(SessionRecord.lab_id == lab.id)
     count, rows = page(db, base, (SessionRecord.created_at.desc(), SessionRecord.id), limit, offset)
-    return SessionList(data=[SessionOut.model_validate(r) for r in rows], count=count)
+    from egosim.jobs.pose import session_states
+
+    states = session_states(db, rows)
+    return SessionList(data=[SessionOut.model_validate(r).model_copy(update=states.get(r.id, {})) for r in rows],
+                       count=count)
 
 
 def is_id(value: str) -> bool:
@@ -219,7 +248,10 @@ def owned_session(db: DbDep, lab_id: str, session_id: str) -> SessionRecord:
 
 @router.get("/{session_id}", response_model=SessionOut, responses=_ERRORS)
 def get_session(lab: LabDep, db: DbDep, session_id: str) -> SessionOut:
-    return SessionOut.model_validate(owned_session(db, lab.id, session_id))
+    from egosim.jobs.pose import session_states
+
+    record = owned_session(db, lab.id, session_id)
+    return SessionOut.model_validate(record).model_copy(update=session_states(db, [record]).get(record.id, {}))
 
 
 @router.delete("/{session_id}", status_code=204, responses=_ERRORS, response_class=Response)
