@@ -308,7 +308,12 @@ class McapSink:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            # foxglove.Channel (our JSON channels) registers itself in a module-level dict for foxglove.log and
+            # never leaves it: dropped here, so a worker that runs many jobs does not keep every job's channels
+            registry = getattr(getattr(self._foxglove, "channel", None), "_channels_by_id", None)
             for _name, channel in self._channels.values():
+                if isinstance(registry, dict) and isinstance(channel, self._foxglove.Channel):
+                    registry.pop(channel.id(), None)
                 channel.close()
             self._writer.close()
 

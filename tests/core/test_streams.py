@@ -206,3 +206,14 @@ def test_raw_option_writes_foxglove_raw_images(tmp_path):
     assert (image["width"], image["height"], image["encoding"], image["step"]) == (6, 4, "rgb8", 18)
     assert image["data"] == rgb.tobytes()
     np.testing.assert_allclose(decode_image(image), 0.587)  # the analysis reader takes it as written
+
+
+def test_closed_sinks_leave_no_channels_behind(tmp_path):
+    import foxglove.channel
+
+    before = len(foxglove.channel._channels_by_id)
+    for k in range(5):  # five jobs in one worker process
+        with McapSink(tmp_path / f"{k}.mcap") as sink:
+            sink.write_json("/touch/a", 0, {"k": k})
+            sink.write_joint_states("/proprioception/joints", 0, ["a"], np.zeros(1))
+    assert len(foxglove.channel._channels_by_id) == before
