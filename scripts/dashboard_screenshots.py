@@ -31,6 +31,47 @@ def capture(page, path: Path, selector: str | None = None) -> None:
     print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}", file=sys.stderr)
 
 
+def studies(served, devtools, out: Path, tmp: Path, problems: list[str]) -> None:
+    """A study: two 20 s pieces of the bundled sample × MIMo and EMFANT, and its invariance analysis."""
+    from egosim.python_api import sample_path
+    from egosim.session import load_session, save_session
+    from egosim.testing.browser import enter_key, tab, wait_for_job
+
+    whole = load_session(sample_path())
+    ids = []
+    with served.client() as api:
+        for k, (a, b) in enumerate(((0, 600), (1200, 1800))):
+            path = tmp / f"piece-{k}.npz"
+            save_session(whole.slice(a, b), path)
+            with open(path, "rb") as fh:
+                ids.append(api.post("/api/v1/sessions", files={"file": (path.name, fh)},
+                                    data={"name": f"bundled sample, frames {a}-{b}", "age_months": "4"}).json()["id"])
+        batch = api.post("/api/v1/batches", json={"session_ids": ids, "embodiments": ["mimo", "emfant"]}).json()
+        for job in batch["jobs"]:
+            wait_for_job(api, job["id"], timeout=900)
+        analysis = api.post("/api/v1/analyses", json={"kind": "invariance", "batch_id": batch["id"], "session_id": ids[0],
+                                                      "options": {"k_max": 20}}).json()
+        _wait_analysis(api, analysis["id"])
+    with tab(devtools) as page:
+        page.goto(f"{served.url}/dashboard/#/studies/{batch['id']}")
+        enter_key(page, served.key)
+        page.wait_for("document.querySelectorAll('#study-analyses img').length >= 1 || "
+                      "!!document.querySelector('#study-analyses .empty')", timeout=120)
+        page.wait_for("[...document.querySelectorAll('#study-analyses img')].every(i => i.complete)")
+        capture(page, out / "study.png", "main")
+        problems.extend(page.problems())
+
+
+def _wait_analysis(api, analysis_id: str) -> None:
+    import time
+
+    deadline = time.monotonic() + 900
+    while api.get(f"/api/v1/analyses/{analysis_id}").json()["status"] in ("queued", "running"):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"analysis {analysis_id} did not finish")
+        time.sleep(0.5)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", default="0:900", help="frames of the bundled sample to run (start:stop)")
@@ -89,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                 page.wait_for("document.querySelectorAll('#episodes tbody tr').length > 0")
                 capture(page, args.out / "review.png", "#episodes")
                 problems = page.problems()
+            studies(served, devtools, args.out, Path(tmp), problems)
     print(json.dumps({"job_frames": view["frames"], "frame_shown": frame, "timings_ms": timings,
                       "problems": problems}))
     return 1 if problems else 0

@@ -7,6 +7,7 @@ import { renderJob } from "./job.js";
 import { renderJobs } from "./jobs.js";
 import { renderPlugins } from "./plugins.js";
 import { renderSessions } from "./sessions.js";
+import { renderStudies, renderStudy } from "./studies.js";
 
 const main = document.getElementById("main");
 const errorBox = document.getElementById("error");
@@ -61,6 +62,8 @@ async function route(moved = false) {
     if (!getKey()) renderNoKey(ctx); // nothing to ask the API without a key: say how to get one
     else if (name === "plugins") await renderPlugins(ctx);
     else if (name === "sessions") await renderSessions(ctx);
+    else if (name === "studies" && parts[1]) await renderStudy(ctx, decodeURIComponent(parts[1]));
+    else if (name === "studies") await renderStudies(ctx);
     else if (name === "jobs" && parts[1]) await renderJob(ctx, decodeURIComponent(parts[1]));
     else await renderJobs(ctx);
   } catch (err) {
