@@ -41,6 +41,24 @@ def cut(source: Path, target: Path, frames: int) -> Path:
     return target
 
 
+def encode(path: Path, frames: int = 4, size: tuple[int, int] = (320, 240)) -> Path:
+    """A small H.264 clip of flat grey frames (nobody in it), written with PyAV."""
+    import av
+    import numpy as np
+
+    w, h = size
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=30)
+        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+        for i in range(frames):
+            frame = av.VideoFrame.from_ndarray(np.full((h, w, 3), 40 + 10 * i, np.uint8), format="rgb24")
+            for packet in stream.encode(frame):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+    return path
+
+
 @pytest.fixture(scope="module")
 def clips(tmp_path_factory) -> dict[str, Path]:
     videos = require_demo_videos()
@@ -146,6 +164,10 @@ def test_bad_inputs_are_refused_at_the_door(server, clips, calibration, tmp_path
         r = post_videos(client, [text])
         assert r.status_code == 415 and "cam01.mp4" in r.json()["detail"], r.text
         assert "egosim-video" not in r.json()["detail"]  # the client's name, not the server's path
+        odd = encode(tmp_path / "odd.mkv")  # a Matroska track whose codec id no decoder knows
+        odd.write_bytes(odd.read_bytes().replace(b"V_MPEG4/ISO/AVC", b"V_QQQQQ/ISO/ZZZ"))
+        r = post_videos(client, [odd])
+        assert r.status_code == 415 and "unsupported codec" in r.json()["detail"] and "odd.mkv" in r.json()["detail"], r.text
         r = post_videos(client, [clips["cam01"], clips["cam02"]])
         assert r.status_code == 422 and "calibration" in r.json()["detail"], r.text
         r = post_videos(client, [clips["cam01"], clips["cam02"]], toml)
@@ -169,22 +191,8 @@ def test_bad_inputs_are_refused_at_the_door(server, clips, calibration, tmp_path
 
 
 def test_no_person_fails_the_job_and_the_session(server, tmp_path, wait_job):
-    import numpy as np
-    from egosim.testing.video_data import require_mediapipe
-
     require_mediapipe()
-    import av
-
-    path = tmp_path / "empty-room.mp4"
-    with av.open(str(path), "w") as out:
-        stream = out.add_stream("libx264", rate=30)
-        stream.width, stream.height, stream.pix_fmt = 320, 240, "yuv420p"
-        for i in range(4):
-            frame = av.VideoFrame.from_ndarray(np.full((240, 320, 3), 40 + 10 * i, np.uint8), format="rgb24")
-            for packet in stream.encode(frame):
-                out.mux(packet)
-        for packet in stream.encode():
-            out.mux(packet)
+    path = encode(tmp_path / "empty-room.mp4")
     with server.client() as client:
         r = post_videos(client, [path])
         assert r.status_code == 202, r.text
