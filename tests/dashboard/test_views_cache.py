@@ -73,3 +73,26 @@ def test_kept_views_of_deleted_jobs_are_removed(served, mimo_job):
     finally:
         engine.dispose()
     assert not orphan.exists() and ours[0].exists() and other.exists()
+
+
+def test_eye_images_decode_from_every_encoding_the_writer_uses():
+    """foxglove.RawImage from JSON (base64) and protobuf (bytes), rgb8 and bgr8 with row padding, and
+    foxglove.CompressedImage (PNG)."""
+    import base64
+    import io
+
+    from egosim.dashboard.views import decode_rgb, png
+    from PIL import Image
+
+    rng = np.random.default_rng(4)
+    rgb = rng.integers(0, 255, size=(5, 7, 3), dtype=np.uint8)
+    padded = np.zeros((5, 7 * 3 + 3), np.uint8)
+    padded[:, :21] = rgb.reshape(5, 21)
+    raw = {"width": 7, "height": 5, "encoding": "rgb8", "step": 24, "data": padded.tobytes()}
+    assert np.array_equal(decode_rgb(raw), rgb)  # protobuf: bytes
+    assert np.array_equal(decode_rgb({**raw, "data": base64.b64encode(padded.tobytes()).decode()}), rgb)  # JSON
+    bgr = np.ascontiguousarray(rgb[..., ::-1])
+    assert np.array_equal(decode_rgb({"width": 7, "height": 5, "encoding": "bgr8", "step": 21, "data": bgr.tobytes()}), rgb)
+    compressed = {"format": "png", "data": png(rgb)}
+    assert np.array_equal(decode_rgb(compressed), rgb)
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(png(rgb)))), rgb)
