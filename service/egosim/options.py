@@ -190,15 +190,18 @@ class Option:
             parts.append("null")
         return ", ".join(parts[:-1]) + (" or " if len(parts) > 1 else "") + parts[-1] if parts else "nothing"
 
-    def check(self, value: Any, name: str | None = None) -> None:
-        """`value` for this option (given under `name`, default its own); InputError naming it and what it takes."""
+    def check(self, value: Any, name: str | None = None) -> Any:
+        """`value` for this option (given under `name`, default its own), as the plugin gets it; InputError naming
+        it and what it takes. An integral float (64.0) is an integer, as in JSON Schema: it comes back as an int."""
         name = name or self.name
         _any_json(name, value)  # finite, bounded, plain JSON in every case
         if value is None:
             if not self.nullable:
                 raise InputError(f"option {name} cannot be null; it must be {self.accepts()}")
-            return
+            return value
         kind = _json_type(value)
+        if kind == "number" and "integer" in self.types and "number" not in self.types and float(value).is_integer():
+            value, kind = int(value), "integer"
         fits = kind in self.types or (kind == "integer" and "number" in self.types)
         if not fits:
             raise InputError(f"option {name} must be {self.accepts()}, got {_short(value)}")
@@ -211,6 +214,7 @@ class Option:
                 raise InputError(f"option {name}={_short(value)} is out of range: it must be {self.accepts()}")
         elif kind == "string" and self.choices and value not in self.choices:
             raise InputError(f"option {name}={_short(value)} is not a choice: it must be {self.accepts()}")
+        return value
 
     # -- JSON Schema -------------------------------------------------------------------------------------------
     def schema(self) -> dict[str, Any]:
@@ -400,8 +404,7 @@ def resolve_options(options: Mapping[str, Any] | None, spec: Any, plugin: str | 
     out = Resolved()
     for key, value in options.items():
         if key in by_name:
-            by_name[key].check(value)
-            out.values[key] = value
+            out.values[key] = by_name[key].check(value)
     for key, value in options.items():
         if key in by_name:
             continue
@@ -411,8 +414,7 @@ def resolve_options(options: Mapping[str, Any] | None, spec: Any, plugin: str | 
         if given:
             raise InputError(f"option {key} is a deprecated name of {', '.join(names)}; pass only {given[0]}")
         for target in targets:
-            target.check(value, name=key)
-            out.values[target.name] = value
+            out.values[target.name] = target.check(value, name=key)
         out.warnings.append(f"option {key} is deprecated (embodiment {plugin!r}); use {' and '.join(names)}")
     try:
         size = len(json.dumps(options, allow_nan=False))

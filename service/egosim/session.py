@@ -383,6 +383,13 @@ def validate_metadata(subject: Subject, provenance: Any, notes: Any) -> None:
         raise InputError("the session's provenance must be a JSON object; re-create the file with egosim import")
 
 
+#: a session whose every keypoint is missing once confidence 0 counts as missing: no job could run on it
+NO_USABLE_KEYPOINT = (
+    "no keypoint has a position and a confidence above 0 (confidence 0 or NaN = missing): the file holds no usable "
+    "keypoints; check its confidence values (they must be above 0 where a keypoint was seen)"
+)
+
+
 def validate_session(session: Session | Session2D) -> None:
     """The checks every imported session passes at the door (CLI and API alike), each an InputError that names
     the field and the fix. NaN positions are missing keypoints (CONTRACT §2); everything else must be finite.
@@ -397,6 +404,8 @@ def validate_session(session: Session | Session2D) -> None:
     if not np.isfinite(conf).all() or (conf < 0).any() or (conf > 1 + 1e-6).any():
         bad = conf[~(np.isfinite(conf) & (conf >= 0) & (conf <= 1 + 1e-6))]
         raise InputError(f"confidence must be in [0, 1] (NaN or 0 = missing), got {float(bad.flat[0])!r}; rescale it")
+    if not (np.isfinite(values).all(axis=-1) & (conf > 0)).any():
+        raise InputError(NO_USABLE_KEYPOINT)
     check_fps(session.fps)
     if three_d:
         times = TimestampCheck()

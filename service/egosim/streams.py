@@ -190,7 +190,9 @@ class McapSink:
             raise ValueError(f"images must be (H, W, 3) uint8 RGB, got {img.shape}")
         buffer = io.BytesIO()
         if self.image_format == "png":
-            Image.fromarray(img, "RGB").save(buffer, format="PNG", compress_level=6)
+            # zlib level 3: on MIMo's 64×64 eyes 0.34 ms and 3.9 kB an image, against 0.52 ms and 3.8 kB at the
+            # default 6 (level 1: 0.30 ms, 4.2 kB) — the eyes are written every frame, so speed wins the last 4 %.
+            Image.fromarray(img, "RGB").save(buffer, format="PNG", compress_level=3)
         else:
             Image.fromarray(img, "RGB").save(buffer, format="JPEG", quality=self.jpeg_quality)
         return buffer.getvalue(), self.image_format

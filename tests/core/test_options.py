@@ -193,7 +193,7 @@ def test_cli_lists_a_plugins_options(stick_plugin, capsys):
     assert "unknown embodiment 'no-such-plugin'" in capsys.readouterr().err
 
 
-SAMPLES = (-1, 0, 0.5, 1, 3, 5, 7.5, 11, 2049, -100.5, "auto", "off", "none", "left", "", None, True, False, [1], {"a": 1})
+SAMPLES = (-1, 0, 0.5, 1, 3, 3.0, 5, 7.5, 11, 64.0, 1e6, 2049, -100.5, "auto", "off", "none", "left", "", None, True, False, [1], {"a": 1})
 
 
 OLD = Manifest(name="old", version="1", runtime="m:C", default_options={
@@ -222,3 +222,13 @@ def test_the_published_schema_says_what_the_validator_does(name):
                 ours = True
             assert validator.is_valid({name: value}) == ours, (name, value)
     assert not validator.is_valid({"no_such_option": 1})
+
+
+def test_an_integral_float_is_an_integer_as_in_json_schema():
+    """JSON has one number type: 64.0 is valid for `type: integer`, so the validator takes it, as an int."""
+    manifest = Manifest(name="ints", version="1", runtime="m:C",
+                        options=(Option("n", 64, "samples", minimum=8, maximum=2048),))
+    values, _ = manifest.resolve_options({"n": 64.0})
+    assert values == {"n": 64} and type(values["n"]) is int
+    with pytest.raises(InputError, match="must be an integer"):
+        manifest.resolve_options({"n": 64.5})

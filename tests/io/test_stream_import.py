@@ -116,6 +116,8 @@ def test_keypoints_in_another_order_or_missing_are_reordered(tmp_path):
         (lambda a: a["confidence"].__setitem__((31, 2), -np.inf), "confidence values hold ±inf (first at index [31, 2])"),
         (lambda a: a["positions"].__setitem__((27, 4, 0), 3e4), "positions reach 3e+04 (first at frame 27)"),
         (lambda a: a["positions"].__setitem__(slice(None), np.nan), "every keypoint is missing"),
+        (lambda a: a["confidence"].__setitem__(slice(None), 0.0), "no keypoint has a position and a confidence"),
+        (lambda a: a["confidence"].__setitem__(slice(None), np.nan), "no keypoint has a position and a confidence"),
         (lambda a: a["timestamps"].__setitem__(33, np.nan), "timestamps must be finite, frame 33 is nan"),
         (lambda a: a["timestamps"].__setitem__(12, 0.0), "frame 12 (0 s) does not come after frame 11"),
         (lambda a: a["timestamps"].__setitem__(slice(6, None), a["timestamps"][6:] - 0.2), "frame 6 (0"),

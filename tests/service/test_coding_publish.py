@@ -85,8 +85,10 @@ def test_an_upload_to_the_object_store_that_dies_half_way_lists_nothing(seaweedf
             raise StorageUnavailable("the store went away")
         real(path, object_key, what)
 
-    def cleanup_fails(prefix):
-        raise OSError("and did not come back for the clean-up")
+    def cleanup_fails(prefix):  # what botocore raises (not an OSError): the upload's own error must still show
+        from botocore.exceptions import EndpointConnectionError
+
+        raise EndpointConnectionError(endpoint_url="http://127.0.0.1:1")
 
     monkeypatch.setattr(storage, "_upload", upload)
     monkeypatch.setattr(storage, "_delete_prefix", cleanup_fails)

@@ -36,6 +36,7 @@ from egosim.keypoints import BODY_25, INDEX
 from egosim.session import (
     FORMAT_TAG,
     MAX_META_BYTES,
+    NO_USABLE_KEYPOINT,
     CoordinateCheck,
     Subject,
     TimestampCheck,
@@ -307,6 +308,8 @@ def _transcode(members, meta_parts, layout, source: Path, target: Path, age_mont
                 raise errors[key]
         if not any_finite:
             raise InputError("every keypoint is missing (all NaN): the file holds no usable positions")
+        if not present.any():
+            raise InputError(NO_USABLE_KEYPOINT)
         coordinates.finish()
         check_fps(fps)
         with out.open("timestamps.npy", "w", force_zip64=True) as ts_out:

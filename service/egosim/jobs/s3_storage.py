@@ -238,7 +238,9 @@ class S3Storage(Storage):
                 sizes[path.name] = path.stat().st_size
             self._put_json(self._key(f"{key}.json"), {"state": "published", "files": sizes}, "storing a coding")
         except BaseException:
-            with contextlib.suppress(OSError):  # all files or none (a "writing" manifest left behind lists none)
+            # All files or none (a "writing" manifest left behind lists none). A store that fails the clean-up too
+            # must not hide why the upload failed: its errors go through `_errors` (OSError) and are dropped.
+            with contextlib.suppress(OSError), self._errors("removing a half-stored coding"):
                 self._delete_prefix(self._key(key) + "/")
                 self.client.delete_object(Bucket=self.bucket, Key=self._key(f"{key}.json"))
             raise

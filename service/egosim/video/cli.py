@@ -82,6 +82,23 @@ def _jsonable(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+def _positive_int(text: str) -> int:
+    value = int(text) if text.strip().lstrip("+").isdigit() else 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number of frames")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a duration in seconds (0 or more)")
+    return value
+
+
 def add_video_arguments(p: argparse.ArgumentParser) -> None:
     """The video options of `egosim triangulate` (used when the views are video files)."""
     g = p.add_argument_group("videos (when the views are video files: pose estimation first; docs/video.md)")
@@ -93,11 +110,11 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
                    "repeatable; cameras given are not detected")  # fmt: skip
     g.add_argument("--sync", choices=["auto", "off"], default="auto",
                    help="auto (default): detect a constant frame offset per camera from the data; off: as recorded")
-    g.add_argument("--max-offset-s", type=float, default=0.5, dest="max_offset_s",
+    g.add_argument("--max-offset-s", type=_non_negative, default=0.5, dest="max_offset_s",
                    help="largest offset the detection searches, seconds (default 0.5)")  # fmt: skip
     g.add_argument("--no-swap-repair", action="store_true", dest="no_swap_repair",
                    help="keep each camera's left/right labels as the estimator gave them")  # fmt: skip
-    g.add_argument("--max-frames", type=int, dest="max_frames", help="only the first N frames of each video")
+    g.add_argument("--max-frames", type=_positive_int, dest="max_frames", help="only the first N frames of each video")
 
 
 def add_pose_command(sub) -> None:
@@ -107,6 +124,6 @@ def add_pose_command(sub) -> None:
     p.add_argument("--estimator-option", action="append", dest="estimator_option", metavar="KEY=VALUE",
                    help="pose-estimator option (repeatable), e.g. static_image_mode=true")  # fmt: skip
     p.add_argument("--camera", help="camera name stored in the session (default: the file's name)")
-    p.add_argument("--max-frames", type=int, dest="max_frames", help="only the first N frames")
+    p.add_argument("--max-frames", type=_positive_int, dest="max_frames", help="only the first N frames")
     p.add_argument("-o", "--output", required=True, help="the 2D session file (.npz)")
     p.set_defaults(func=cmd_pose)

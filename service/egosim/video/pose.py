@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from egosim.errors import InputError
+from egosim.errors import InputError, PluginError
 from egosim.keypoints import BODY_25
 from egosim.session import Session2D, file_sha256
 from egosim.video import registry
@@ -76,7 +76,7 @@ def estimate_video(
                     px = np.asarray(found.pixels, dtype=np.float64)
                     cf = np.asarray(found.confidence, dtype=np.float64)
                     if px.shape != (len(BODY_25), 2) or cf.shape != (len(BODY_25),):
-                        raise InputError(f"pose estimator {estimator!r} returned shapes {px.shape}, {cf.shape}; "
+                        raise PluginError(f"pose estimator {estimator!r} returned shapes {px.shape}, {cf.shape}; "
                                          f"expected ({len(BODY_25)}, 2) and ({len(BODY_25)},)")  # fmt: skip
                     pixels.append(px)
                     conf.append(np.clip(np.nan_to_num(cf), 0.0, 1.0))
@@ -89,6 +89,9 @@ def estimate_video(
             finally:
                 quiet.__exit__(None, None, None)
     n = len(times)
+    if n == 0:
+        raise InputError(f"{p.name}: no frame could be decoded from its video stream; check that the file plays "
+                         "(e.g. ffprobe), or re-encode it (H.264 in MP4)")  # fmt: skip
     px = np.stack(pixels)[None]
     cf = np.stack(conf)[None].astype(np.float32)
     seen = np.isfinite(px).all(axis=-1) & (cf > 0)
