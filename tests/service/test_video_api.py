@@ -117,6 +117,7 @@ def test_one_video_is_lifted_and_retargeted(server, clips, wait_job, stick_plugi
         report = job["report"]
         assert report["method"] == "lifting" and report["lift"]["intrinsics"] == "default"
         assert report["cameras"]["cam01"]["detected_frames"] > 0
+        assert report["timings"]["pose_cpu_s"] > 0 and report["timings"]["lift_s"] > 0, report["timings"]
         session = client.get(f"/api/v1/sessions/{created['id']}").json()
         assert session["status"] == "ready" and session["frames"] == FRAMES and session["keypoints"] >= 8, session
         assert session["format"] == "video:mediapipe" and session["job_id"] == job["id"]
@@ -149,6 +150,7 @@ def test_calibrated_videos_are_triangulated(server, clips, calibration, wait_job
         assert any("matched to cameras by name" in n for n in session["notes"]), session["notes"]
         pose = client.get(f"/api/v1/jobs/{job['id']}/artifacts/pose.json")
         assert pose.status_code == 200 and pose.json()["triangulation"]["cameras_with_video"] == 2
+        assert pose.json()["triangulation"]["pose_cpu_ms_per_frame_per_camera"] > 0
         assert str(server.settings.data_dir) not in pose.text and str(server.settings.data_dir) not in str(session)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -141,12 +142,20 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
     def estimating(fraction: float, message: str = "") -> None:
         progress(ESTIMATION_SHARE * max(0.0, min(1.0, float(fraction))), message or "pose estimation")
 
+    w0, c0 = time.perf_counter(), time.process_time()
     sessions2d = estimate_all([str(v) for v in videos], estimator, options.get("estimator_options"), None, estimating)
+    timings = {"pose_s": time.perf_counter() - w0, "pose_cpu_s": time.process_time() - c0}
     for s in sessions2d:
         save_session2d(s, workspace / f"{s.camera_names[0]}.2d.npz")
     cameras = {s.camera_names[0]: {"frames": s.n_frames, "detected_frames": s.provenance.get("detected_frames"),
                                    **s.provenance.get("video_info", {})} for s in sessions2d}  # fmt: skip
-    base = {"kind": "pose", "estimator": estimator, "cameras": cameras}
+    base = {"kind": "pose", "estimator": estimator, "cameras": cameras, "timings": timings}
+    w1, c1 = time.perf_counter(), time.process_time()
+
+    def spent(step: str) -> None:
+        timings[f"{step}_s"], timings[f"{step}_cpu_s"] = time.perf_counter() - w1, time.process_time() - c1
+        for key, value in timings.items():
+            timings[key] = round(value, 3)
 
     def finishing(fraction: float, message: str = "") -> None:
         progress(ESTIMATION_SHARE + (0.96 - ESTIMATION_SHARE) * max(0.0, min(1.0, float(fraction))), message)
@@ -158,6 +167,7 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
         size = (int(info["width"]), int(info["height"])) if calibration is None and info.get("width") else None
         lifted = lift(sessions2d[0], str(calibration) if calibration else None, options.get("camera"),
                       LiftOptions(image_size=size, age_months=age_months), finishing)  # fmt: skip
+        spent("lift")
         return base | {"method": "lifting", "lift": lifted.summary()}, lifted.session
     from egosim.video.cli import VIDEO_MAX_REPROJECTION_PX
     from egosim.video.multiview import triangulate_videos, video_summary
@@ -167,7 +177,9 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
         calibration, [str(v) for v in videos], estimator=estimator, max_reprojection_px=VIDEO_MAX_REPROJECTION_PX,
         sessions2d=sessions2d,
     )  # fmt: skip
+    spent("triangulate")
     details.pop("videos", None)  # `cameras` above
+    details["timings"] |= {"pose_s": timings["pose_s"], "pose_cpu_s": timings["pose_cpu_s"]}  # estimated here
     return base | {"method": "triangulation", "triangulation": video_summary(tri_report, details | {
         "videos": {n: {"frames_decoded": c["frames"]} for n, c in cameras.items()}}), "sync": details.get("sync"),
         "warnings": list(tri_report.warnings)}, session  # fmt: skip
