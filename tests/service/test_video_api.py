@@ -233,3 +233,27 @@ def test_a_session_not_ready_takes_no_jobs_and_its_pose_job_cancels(server, clip
         assert client.post(f"/api/v1/jobs/{held}/cancel").status_code == 200
         assert client.delete(f"/api/v1/sessions/{video_session}").status_code == 204
         assert not (server.settings.artifacts_dir / "codings" / video_session).exists()  # its videos went with it
+
+
+def test_videos_through_object_storage(seaweedfs, serve, clips, tmp_path, wait_job, stick_plugin):
+    """The same path on an S3-compatible store (a real SeaweedFS): the videos are stored as objects, the pose job
+    reads them from there (no shared file system), stores the 3D session and removes the videos."""
+    from egosim.jobs.s3_storage import S3Storage
+
+    bucket, prefix = seaweedfs.new_bucket(), "egosim/video"
+    settings = Settings(data_dir=tmp_path / "data", broker_url=None, database_url=None, workers=1,
+                        storage_url=f"s3://{bucket}/{prefix}", s3_endpoint_url=seaweedfs.endpoint,
+                        max_video_upload_bytes=VIDEO_LIMIT)  # fmt: skip
+    storage = S3Storage(bucket, prefix, endpoint_url=seaweedfs.endpoint, scratch=tmp_path / "look")
+    with serve(settings) as running, running.client() as client:
+        r = post_videos(client, [clips["cam02"]])  # VP9
+        assert r.status_code == 202, r.text
+        sid = r.json()["id"]
+        job = wait_job(client, r.json()["job_id"], timeout=300)
+        assert job["status"] == "succeeded", job.get("error")
+        keys = list(storage._keys(f"{prefix}/"))
+        assert f"{prefix}/sessions/{sid}.npz" in keys, keys
+        assert not [k for k in keys if k.endswith(".video") or k.endswith(".mp4")], keys  # the videos went
+        assert client.get(f"/api/v1/sessions/{sid}").json()["status"] == "ready"
+        done = wait_job(client, client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin}).json()["id"])
+        assert done["status"] == "succeeded" and done["report"]["frames"] == FRAMES, done
