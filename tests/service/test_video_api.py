@@ -257,3 +257,17 @@ def test_videos_through_object_storage(seaweedfs, serve, clips, tmp_path, wait_j
         assert client.get(f"/api/v1/sessions/{sid}").json()["status"] == "ready"
         done = wait_job(client, client.post("/api/v1/jobs", json={"session_id": sid, "embodiment": stick_plugin}).json()["id"])
         assert done["status"] == "succeeded" and done["report"]["frames"] == FRAMES, done
+
+
+@pytest.mark.integration
+def test_videos_on_a_celery_worker_with_postgres(deployed, clips, calibration, wait_job):
+    """The deployed topology (API over HTTP, PostgreSQL, Redis, an `egosim worker` process): the pose job travels
+    the same queue as retarget jobs, and migration 0006 holds on PostgreSQL."""
+    deployed.start_worker()
+    with deployed.client() as client:
+        r = post_videos(client, [clips["cam01-long"], clips["cam03-long"]], calibration)
+        assert r.status_code == 202, r.text
+        job = wait_job(client, r.json()["job_id"], timeout=300)
+        assert job["status"] == "succeeded" and job["report"]["method"] == "triangulation", job.get("error")
+        session = client.get(f"/api/v1/sessions/{r.json()['id']}").json()
+        assert session["status"] == "ready" and session["frames"] == TRI_FRAMES, session
