@@ -1,6 +1,6 @@
 """Sensory streams from the logged simulation, at the output rate, into the job's MCAP sink.
 
-Topics: `/tf` (world → each of the 17 segments), `/proprioception/joints` (37 angles, velocities, PD torques),
+Topics: `/tf` (world → each of the 17 segments), `/proprioception/joints` (41 angles, velocities, PD torques),
 `/proprioception/muscles` (162 muscle-tendon lengths, velocities, muscle forces), `/touch/skin` (per-segment
 totals plus the sparse active receptors), `/vestibular/imu` (head accelerometer and gyro), `/vision/left` and
 `/vision/right` (90° eyes). Touch is expanded from the logged contacts (never 5,000 floats per message).

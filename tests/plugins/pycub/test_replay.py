@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from egosim.plugin import Retargeted
+from egosim.testing.services import unavailable
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +49,10 @@ def test_topics_and_counts(replayed):
         assert len(messages[topic]) == len(q), topic
     assert len(messages["/vision/anaglyph"]) == 1
     assert details["taxels"] == 4326 and details["physics_substeps"] == 8
-    assert details["vision_renderer"] == "mujoco" and details["vision_mesh_mm"] == 5.0
-    assert details["solver_iterations"] == 50
+    assert details["solver_iterations"] == 50 and details["vision_mesh_mm"] == 5.0
+    if details.get("vision_renderer_warning"):  # no GL for MuJoCo here: TinyRenderer drew the eyes
+        unavailable(f"MuJoCo cannot render here: {details['vision_renderer_warning']}")
+    assert details["vision_renderer"] == "mujoco"
 
 
 def test_tracking_and_proprioception(replayed):

@@ -275,18 +275,23 @@ def test_mujoco_failure_falls_back_to_tinyrenderer_with_a_warning(files, kin, mo
         rep.close()
 
 
-def test_mujoco_eyes_are_built_after_the_simplified_meshes_were_removed(files, kin):
+def test_mujoco_eyes_are_built_after_the_simplified_meshes_were_removed(files, kin, monkeypatch, tmp_path):
     """MuJoCo reads the meshes when vision first runs, maybe long after the robot was loaded: the process-wide
-    simplified copies the URDF names are made again if someone removed them meanwhile."""
+    simplified copies the URDF names are made again if someone removed them meanwhile. (Played on a copy of
+    the process's folder: the other tests' robots keep theirs.)"""
     import shutil
 
     from egosim_pycub import data
     from egosim_pycub.manifest import MANIFEST
     from egosim_pycub.replay import Replayer
 
+    copy = tmp_path / "visual"
+    shutil.copytree(data._simplified_dir(), copy)
+    monkeypatch.setattr(data, "_SIMPLIFIED_DIR", [copy])
+    monkeypatch.setattr(data, "_SIMPLIFIED", {key: copy / path.name for key, path in data._SIMPLIFIED.items()})
     rep = Replayer(files, kin, MANIFEST.default_options)
     try:
-        shutil.rmtree(data._simplified_dir())
+        shutil.rmtree(copy)
         scene = rep._eye_scene(64, 48, 55.7)
         if scene is None:
             assert "opening file" not in (rep._scene_warning or "")
