@@ -10,6 +10,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from egosim.settings import Settings
 from egosim.testing.video_data import require_demo_videos, require_mediapipe
@@ -44,7 +45,6 @@ def cut(source: Path, target: Path, frames: int) -> Path:
 def encode(path: Path, frames: int = 4, size: tuple[int, int] = (320, 240)) -> Path:
     """A small H.264 clip of flat grey frames (nobody in it), written with PyAV."""
     import av
-    import numpy as np
 
     w, h = size
     with av.open(str(path), "w") as out:
@@ -123,6 +123,12 @@ def test_one_video_is_lifted_and_retargeted(server, clips, wait_job, stick_plugi
         assert session["format"] == "video:mediapipe" and session["job_id"] == job["id"]
         assert any("lifted from one camera" in n for n in session["notes"]), session["notes"]
         assert not any("/" in n and "egosim-video" in n for n in session["notes"])  # no server paths
+        stored = server.settings.artifacts_dir / "sessions" / f"{created['id']}.npz"
+        from egosim.session import load_session
+
+        assert load_session(stored).n_frames == FRAMES
+        with np.load(stored) as arrays:  # the lift's depth uncertainty travels with the session file
+            assert arrays["depth_uncertainty"].shape == (FRAMES,)
         names = {a["name"] for a in client.get(f"/api/v1/jobs/{job['id']}/artifacts").json()}
         assert names == {"pose.json", "cam01.2d.npz"}
         # the uploaded video is gone once the 3D session is stored

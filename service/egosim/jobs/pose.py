@@ -115,15 +115,20 @@ def execute_pose(ctx: JobContext, job_id: str, workspace: Path, progress: Progre
         local = [by_name[n] for n in videos]
         cal_path = by_name[calibration] if calibration else None
         known = {str(p): p.name for p in paths} | {str(p.parent) + "/": "" for p in paths}
-        report, session = _run(local, cal_path, estimator, options, age_months, workspace, progress)
+        report, made = _run(local, cal_path, estimator, options, age_months, workspace, progress)
+    session = getattr(made, "session", made)  # a Lifted holds the session and its depth uncertainty
     report = _scrub(report, known)
     session.provenance = _scrub(session.provenance, known)
     session.notes = _scrub(list(session.notes), known)
     progress(0.97, "storing the 3D session")
+    from egosim.lifting import save_lifted
     from egosim.session import save_session
 
     canonical = workspace / ".session.npz"  # a dotfile: not one of the job's artifacts
-    save_session(session, canonical)
+    if made is session:
+        save_session(session, canonical)
+    else:  # the canonical file with depth_sd and depth_uncertainty beside it (load_session ignores them)
+        save_lifted(made, canonical)
     summary = session.summary()
     storage_key = ctx.storage.put_session(session_id, canonical)
     report["session"] = {"id": session_id, "storage_key": storage_key, "frames": int(summary["frames"]),
@@ -136,6 +141,7 @@ def execute_pose(ctx: JobContext, job_id: str, workspace: Path, progress: Progre
 
 def _run(videos: list[Path], calibration: Path | None, estimator: str, options: dict[str, Any],
          age_months: float | None, workspace: Path, progress: Progress):  # fmt: skip
+    """Estimation, then lifting or triangulation -> (the report, the 3D Session; for one video the `Lifted`)."""
     from egosim.io.canonical import save_session2d
     from egosim.video.multiview import estimate_all
 
@@ -147,8 +153,8 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
     timings = {"pose_s": time.perf_counter() - w0, "pose_cpu_s": time.process_time() - c0}
     for s in sessions2d:
         save_session2d(s, workspace / f"{s.camera_names[0]}.2d.npz")
-    cameras = {s.camera_names[0]: {"frames": s.n_frames, "detected_frames": s.provenance.get("detected_frames"),
-                                   **s.provenance.get("video_info", {})} for s in sessions2d}  # fmt: skip
+    cameras = {s.camera_names[0]: {**s.provenance.get("video_info", {}), "frames_decoded": s.n_frames,
+                                   "detected_frames": s.provenance.get("detected_frames")} for s in sessions2d}  # fmt: skip
     base = {"kind": "pose", "estimator": estimator, "cameras": cameras, "timings": timings}
     w1, c1 = time.perf_counter(), time.process_time()
 
@@ -168,7 +174,7 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
         lifted = lift(sessions2d[0], str(calibration) if calibration else None, options.get("camera"),
                       LiftOptions(image_size=size, age_months=age_months), finishing)  # fmt: skip
         spent("lift")
-        return base | {"method": "lifting", "lift": lifted.summary()}, lifted.session
+        return base | {"method": "lifting", "lift": lifted.summary()}, lifted
     from egosim.video.cli import VIDEO_MAX_REPROJECTION_PX
     from egosim.video.multiview import triangulate_videos, video_summary
 
@@ -181,7 +187,7 @@ def _run(videos: list[Path], calibration: Path | None, estimator: str, options: 
     details.pop("videos", None)  # `cameras` above
     details["timings"] |= {"pose_s": timings["pose_s"], "pose_cpu_s": timings["pose_cpu_s"]}  # estimated here
     return base | {"method": "triangulation", "triangulation": video_summary(tri_report, details | {
-        "videos": {n: {"frames_decoded": c["frames"]} for n, c in cameras.items()}}), "sync": details.get("sync"),
+        "videos": {n: {"frames_decoded": c["frames_decoded"]} for n, c in cameras.items()}}), "sync": details.get("sync"),
         "warnings": list(tri_report.warnings)}, session  # fmt: skip
 
 
