@@ -277,3 +277,15 @@ def test_videos_on_a_celery_worker_with_postgres(deployed, clips, calibration, w
         assert job["status"] == "succeeded" and job["report"]["method"] == "triangulation", job.get("error")
         session = client.get(f"/api/v1/sessions/{r.json()['id']}").json()
         assert session["status"] == "ready" and session["frames"] == TRI_FRAMES, session
+
+
+def test_videos_with_the_broker_down_leave_nothing(tmp_path, serve, clips):
+    """The queue refuses the pose job: 503, and neither the session nor its stored videos are left behind (the
+    same upload can simply be sent again)."""
+    settings = Settings(data_dir=tmp_path, broker_url="redis://127.0.0.1:1/0")  # nothing listens on port 1
+    with serve(settings) as running, running.client() as client:
+        r = post_videos(client, [clips["cam01"]])
+        assert r.status_code == 503 and "no job was created" in r.json()["detail"], r.text
+        assert client.get("/api/v1/sessions").json()["count"] == 0
+        assert client.get("/api/v1/jobs").json()["count"] == 0
+        assert not any((settings.artifacts_dir / "codings").iterdir())
