@@ -38,17 +38,28 @@ def session():
     return s
 
 
-def _run(session, **options):
+def _render_problem() -> str | None:
+    """Why MuJoCo cannot render offscreen here (None: it can), asked before any replay so that a replay's own
+    RuntimeError is never taken for a missing renderer."""
+    try:
+        mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>"), 16, 16).close()
+    except Exception as exc:  # any GL failure means "no offscreen rendering here"
+        return str(exc)
+    return None
+
+
+def _run(session, vision: bool = True, **options):
     body = EmfantEmbodiment(calibrate(session, 6.0), {"root_assist": "contact", "muscles": False, **options})
     r = body.retarget(Motion(session.positions, session.confidence, session.timestamps, session.fps, session.names))
     sink = ImageSink()
-    try:
-        details = body.replay(r, ["vision"], sink)
-    except RuntimeError as exc:  # no offscreen GL: the geometry is still checked
-        from egosim.testing.services import unavailable
+    details = {}
+    if vision:
+        problem = _render_problem()
+        if problem:
+            from egosim.testing.services import unavailable
 
-        unavailable(f"EMFANT's eyes cannot render here ({exc}); install libegl1 + libgl1-mesa-dri, MUJOCO_GL=egl")
-        details = {}
+            unavailable(f"EMFANT's eyes cannot render here ({problem}); install libegl1 + libgl1-mesa-dri, MUJOCO_GL=egl")
+        details = body.replay(r, ["vision"], sink)
     return body, r, details, sink.images
 
 
@@ -76,7 +87,7 @@ def test_the_crib_is_on_the_mattress_and_the_eyes_see_structure(session):
 
 
 def test_world_none_keeps_the_old_scene(session):
-    _body, r, _details, _images = _run(session, world="none")
+    _body, r, _details, _images = _run(session, vision=False, world="none")  # the geometry alone
     m = r.state["sim"].model
     assert not any(m.geom(g).name.startswith("world_") for g in range(m.ngeom))
     assert m.geom("mattress").group[0] == 0 and m.geom("floor").group[0] == 0
