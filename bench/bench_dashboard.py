@@ -114,10 +114,11 @@ modality: {result['frames']} frames, streams.mcap {result['streams_mcap_mb']} MB
 | after a restart (the view read back from `<data_dir>/cache/views/`) | {result['restart_first_paint_ms']} ms | {result['restart_all_ms']} ms |
 | warm (opened again in the same server) | {result['warm_first_paint_ms']} ms | {result['warm_all_ms']} ms |
 
-Target: first paint ≤ 2 s on this machine — {verdict}. Building the view (decoding the MCAP's series once, in
-the API process; `/tf` and the eye images are read later, on demand) costs {result['build_view_cpu_s']} s of CPU,
-which is what the cold open waits for; the view is then kept on disk, so only the first open of a job after it
-finished pays it (a restart, or another API process, reads it back).
+Target: first paint ≤ 2 s on this machine — {verdict}. Building the whole view (decoding the MCAP's series once,
+in the API process; `/tf` and the eye images are read later, on demand) costs {result['build_view_cpu_s']} s of
+CPU; the cold open waits only for the first paint's part (keypoints, limit sensor, episodes), the rest is decoded
+in the background. The view is then kept on disk, so only the first open of a job after it finished pays it (a
+restart, or another API process, reads it back).
 
 Raw numbers (ms, the page's own marks: overview answered, first paint, all plots):
 

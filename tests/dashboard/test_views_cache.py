@@ -15,6 +15,12 @@ def test_a_view_is_kept_on_disk_and_read_back_the_same(mimo_job, tmp_path):
     report = json.loads((files / "report.json").read_text())
     mcap = files / "streams.mcap"
     built = views.ViewCache().get(("job", "0" * 64), mcap, report, tmp_path)
+    # the first answer holds the first paint's series; the others, and the file, follow in the background
+    assert {"position_error", "keypoint_error", "joint_limits"} <= built.series.keys()
+    assert {s["name"] for s in views.series_meta(built)} >= {"joint_angles", "vestibular_acc", "touch_locations",
+                                                             "hand_regard", "position_error"}
+    assert built.complete.wait(120) and built.error is None
+    assert {"joint_angles", "vestibular_acc", "touch_locations", "hand_regard"} <= built.series.keys()
     stored = list(tmp_path.glob("*.view.npz"))
     assert [p.name for p in stored] == [f"job-{'0' * 16}.view.npz"]
 
@@ -32,6 +38,7 @@ def test_a_view_is_kept_on_disk_and_read_back_the_same(mimo_job, tmp_path):
 
     stored[0].write_bytes(b"not a view")  # broken: rebuilt from the streams, and stored again
     rebuilt = views.ViewCache().get(("job", "0" * 64), mcap, report, tmp_path)
+    assert rebuilt.complete.wait(120)
     assert np.array_equal(rebuilt.series["position_error"].values, built.series["position_error"].values, equal_nan=True)
     assert views.load_view(stored[0], mcap) is not None
 
@@ -41,7 +48,7 @@ def test_old_formats_are_not_read(mimo_job, tmp_path, monkeypatch):
 
     _, files = mimo_job
     report = json.loads((files / "report.json").read_text())
-    views.ViewCache().get(("job", "1" * 64), files / "streams.mcap", report, tmp_path)
+    assert views.ViewCache().get(("job", "1" * 64), files / "streams.mcap", report, tmp_path).complete.wait(120)
     stored = next(tmp_path.glob("*.view.npz"))
     assert views.load_view(stored, files / "streams.mcap") is not None
     monkeypatch.setattr(views, "VIEW_FORMAT", views.VIEW_FORMAT + 1)
@@ -58,6 +65,8 @@ def test_kept_views_of_deleted_jobs_are_removed(served, mimo_job):
     job_id, _ = mimo_job
     with served.client() as api:
         assert api.get(f"/api/v1/jobs/{job_id}/view").status_code == 200
+        # a series decoded after the first paint: answered once the view is complete (and kept on disk)
+        assert api.get(f"/api/v1/jobs/{job_id}/view/series/vestibular_acc").status_code == 200
     data_dir = Path(served.env["EGOSIM_DATA_DIR"])
     folder = data_dir / "cache" / "views"
     ours = list(folder.glob(f"{job_id}-*.view.npz"))

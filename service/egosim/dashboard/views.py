@@ -32,6 +32,12 @@ ANAGLYPH = "/vision/anaglyph"
 HANDS = ("LH", "RH")
 
 
+def _done() -> threading.Event:
+    event = threading.Event()
+    event.set()
+    return event
+
+
 @dataclass
 class Series:
     """One plot's data: `values` (frames, columns) over the job's frames, NaN where nothing was recorded."""
@@ -65,6 +71,9 @@ class JobView:
     thresholds: dict[str, float | None] = field(default_factory=dict)
     path: Path | None = None
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    #: set once every series is decoded (a view built from CORE only completes in the background)
+    complete: threading.Event = field(default_factory=_done, repr=False)
+    error: str | None = None
 
     @property
     def frames(self) -> int:
@@ -130,7 +139,34 @@ def _table(rows: dict[int, dict[str, float]], columns: list[str], n: int) -> np.
     return out
 
 
-def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> JobView:
+#: what the first paint needs (the position error and its flags, the episodes): decoded first, the rest after
+CORE = (KEYPOINTS_IN, KEYPOINTS_OUT, LIMITS, TOUCH_EVENTS, REGARD_EVENTS)
+#: the series each topic gives: (name, label, unit, kind), for the overview before they are decoded
+EXPECTED = {
+    JOINTS: [("joint_angles", "Joint angles", "deg", "line")],
+    IMU: [("vestibular_acc", "Head linear acceleration", "m/s²", "line"),
+          ("vestibular_gyro", "Head angular velocity", "rad/s", "line")],
+    CONTACT_STATE: [("touch_locations", "Self-touch per location (largest force)", "N", "raster")],
+    TOUCH_LOCATIONS: [("touch_all_locations", "Touch per location, any contact (support included)", "N", "raster")],
+    TOUCH_TOTALS: [("touch_bodies", "Touch force per body part", "N", "raster")],
+    REGARD_STATE: [("hand_regard", "Hand regard (hand in view)", "1", "state")],
+}
+
+
+def series_meta(view: JobView) -> list[dict[str, Any]]:
+    """Every series the view has or will have once complete (columns empty until decoded)."""
+    out = [s.meta() for s in view.series.values()]
+    have = set(view.series)
+    for topic, items in EXPECTED.items():
+        if view.complete.is_set() or topic not in view.topics:
+            continue
+        out.extend({"name": n, "label": label, "unit": unit, "kind": kind, "columns": []}
+                   for n, label, unit, kind in items if n not in have)
+    return out
+
+
+def build_view(path: str | Path, report: Mapping[str, Any] | None = None,
+               only: Sequence[str] | None = None) -> JobView:
     """Decode everything the job view plots from one streams.mcap (JSON or protobuf channels)."""
     path = Path(path)
     report = report or {}
@@ -138,7 +174,7 @@ def build_view(path: str | Path, report: Mapping[str, Any] | None = None) -> Job
     if KEYPOINTS_IN not in info:
         raise StreamsUnreadable(f"streams.mcap has no {KEYPOINTS_IN} topic: the job view needs the input keypoints")
     wanted = [t for t in (KEYPOINTS_IN, KEYPOINTS_OUT, JOINTS, LIMITS, IMU, TOUCH_TOTALS, CONTACT_STATE, REGARD_STATE,
-                          TOUCH_EVENTS, REGARD_EVENTS, TOUCH_LOCATIONS) if t in info]  # /tf: on demand (load_bodies)
+                          TOUCH_EVENTS, REGARD_EVENTS, TOUCH_LOCATIONS) if t in info and (only is None or t in only)]  # /tf: on demand (load_bodies)
     names: list[str] = []
     outputs: dict[int, np.ndarray] = {}
     joint_names: list[str] = []
@@ -540,20 +576,35 @@ class ViewCache:
             stored = folder / f"{key[0]}-{key[1][:16]}.view.npz" if folder is not None else None
             view = load_view(stored, path) if stored is not None and stored.is_file() else None
             if view is None:
-                view = build_view(path, report)
-                if stored is not None:
-                    try:
-                        folder.mkdir(parents=True, exist_ok=True)
-                        save_view(view, stored)
-                        _trim(folder)
-                    except OSError:
-                        pass  # a read-only or full disk: the view still works from memory
+                # the first paint's series now, every other one in the background (GET …/series waits for it)
+                view = build_view(path, report, only=CORE)
+                view.complete = threading.Event()
+                threading.Thread(target=_complete, args=(view, path, report, stored), daemon=True,
+                                 name=f"egosim-view-{key[0][:8]}").start()
             with self._lock:
                 self._views[key] = view
                 while len(self._views) > self.size:
                     old, _ = self._views.popitem(last=False)
                     self._locks.pop(old, None)
             return view
+
+
+def _complete(view: JobView, path: Path, report: Mapping[str, Any] | None, stored: Path | None) -> None:
+    try:
+        full = build_view(path, report)
+        with view.lock:
+            view.series, view.episodes, view.flagged = full.series, full.episodes, full.flagged
+        if stored is not None:
+            try:
+                stored.parent.mkdir(parents=True, exist_ok=True)
+                save_view(full, stored)
+                _trim(stored.parent)
+            except OSError:
+                pass  # a read-only or full disk: the view still works from memory
+    except Exception as exc:  # reported to every waiting request, not as a thread traceback
+        view.error = f"{type(exc).__name__}: {exc}"
+    finally:
+        view.complete.set()
 
 
 def _trim(folder: Path) -> None:

@@ -21,7 +21,7 @@ from egosim.api.deps import ContextDep, DbDep, LabDep
 from egosim.api.routes.jobs import owned_job
 from egosim.api.schemas import Problem
 from egosim.dashboard.mcap_messages import StreamsUnreadable
-from egosim.dashboard.views import CACHE, JobView, decimate, eye_image, jsonable, runs, skeleton
+from egosim.dashboard.views import CACHE, JobView, decimate, eye_image, jsonable, runs, series_meta, skeleton
 from egosim.db.models import Artifact, Job, SessionRecord
 from egosim.jobs.storage import StorageUnavailable
 
@@ -29,6 +29,8 @@ router = APIRouter(prefix="/jobs/{job_id}/view", tags=["views"])
 STREAMS = "streams.mcap"
 MAX_POINTS = 5000
 MAX_SKELETON_FRAMES = 600
+#: how long a series request waits for the background decoding of a job's streams (s)
+SERIES_WAIT_S = 120.0
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": Problem}, 404: {"model": Problem},
     409: {"model": Problem, "description": "the job has not succeeded (yet): its streams are not there"},
@@ -198,7 +200,7 @@ def view_overview(lab: LabDep, db: DbDep, ctx: ContextDep, job_id: JobId) -> Job
     return JobViewOut(
         job_id=job.id, embodiment=job.embodiment, frames=view.frames, duration_s=round(duration, 6),
         fps=report.get("fps"), t0_s=float(view.times_s[0]), keypoints=view.names,
-        series=[SeriesInfo(**s.meta()) for s in view.series.values()],
+        series=[SeriesInfo(**m) for m in series_meta(view)],
         flagged=Flagged(frames=int(view.flagged.sum()), ranges=runs(view.flagged),
                         error_threshold_mm=view.thresholds.get("error_mm"),
                         limit_error_threshold_mm=view.thresholds.get("limit_error_mm")),
@@ -221,6 +223,14 @@ def view_series(
     lines keep each bucket's smallest and largest value (spikes survive), rasters and states its largest."""
     _, view = job_view(db, ctx, lab.id, job_id)
     series = view.series.get(name)
+    if series is None and not view.complete.is_set():  # decoded in the background right after the first paint's
+        view.complete.wait(SERIES_WAIT_S)
+        series = view.series.get(name)
+    if view.error and series is None:
+        raise HTTPException(status_code=422, detail=f"streams.mcap of job {job_id} cannot be shown: {view.error}")
+    if series is None and not view.complete.is_set():
+        raise HTTPException(status_code=503, detail=f"series {name!r} of job {job_id} is still being read; try again",
+                            headers={"Retry-After": "2"})
     if series is None:
         raise HTTPException(status_code=404, detail=f"job {job_id} has no series {name!r}; it has "
                             f"{', '.join(view.series) or 'none'}")

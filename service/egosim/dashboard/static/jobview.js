@@ -208,7 +208,9 @@ export async function renderJobView(ctx, job, box, started = performance.now()) 
       "is the limit sensor (0 free, 1 at the limit) of the same joints.");
     jobs.push((async () => {
     const limits = has.joint_limits ? await fetchSeries("joint_limits") : null;
-    const names = has.joint_angles.columns;
+    // the joints' names: from the overview once decoded, else the limit sensor's, else the angles' own
+    const names = has.joint_angles.columns.length ? has.joint_angles.columns
+      : limits?.columns.length ? limits.columns : (await api(`${base}/series/joint_angles?max_points=10`)).columns;
     const peak = (col) => Math.max(0, ...col.filter((v) => v != null));
     const order = limits
       ? limits.columns.map((n, k) => [n, peak(limits.values[k])]).sort((a, b) => b[1] - a[1]).map(([n]) => n)
