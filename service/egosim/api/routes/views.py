@@ -236,8 +236,8 @@ def view_series(
                             f"{', '.join(view.series) or 'none'}")
     first, last = _window(view, start, stop)
     picked = list(range(len(series.columns)))
-    if columns:
-        wanted = [c for c in (c.strip() for c in columns.split(",")) if c]
+    wanted = [c for c in (c.strip() for c in (columns or "").split(",")) if c]
+    if wanted:
         unknown = [c for c in wanted if c not in series.columns]
         if unknown:
             raise HTTPException(status_code=422, detail=f"series {name!r} has no column {unknown[0]!r}; it has "
