@@ -277,7 +277,10 @@ class SeaweedFS:
             weed, "server", f"-dir={self.folder}", "-ip=127.0.0.1", "-ip.bind=127.0.0.1", "-s3",
             f"-master.port={p['master']}", f"-master.port.grpc={g['master']}", "-master.telemetry=false",
             # resumeState=false: a restarted master does not wait for a raft election (restart in ~4 s, not ~18 s)
-            "-master.volumeSizeLimitMB=1024", "-volume.max=0", "-master.resumeState=false",
+            # Every bucket is a collection that takes several volumes of its own when first written; "-volume.max=0"
+            # (as many as free disk / size limit) ran out after ~10 test buckets ("no free volumes left"). Small
+            # volumes, a fixed generous count: volume files only grow with what is written.
+            "-master.volumeSizeLimitMB=256", "-volume.max=2000", "-master.resumeState=false",
             f"-volume.port={p['volume']}", f"-volume.port.grpc={g['volume']}",
             f"-filer.port={p['filer']}", f"-filer.port.grpc={g['filer']}",
             f"-s3.port={p['s3']}", f"-s3.port.grpc={g['s3']}", "-s3.port.iceberg=0", "-s3.port.lance=0",
