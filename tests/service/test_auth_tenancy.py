@@ -20,7 +20,9 @@ CODING = b"limb,location,onset,offset,behaviour\nLH,5L,0.1,0.6,touch\nRH,13R,0.4
 def _fill(path: str, ids: dict[str, str]) -> str:
     if path.startswith("/api/v1/analyses/"):  # an analysis's artifacts are its JSON and figures
         ids = {**ids, "name": "analysis.json"}
-    return path.format(**ids)
+    if "/view/series/" in path:  # a job view's series (every job has its position error)
+        ids = {**ids, "name": "position_error"}
+    return path.format(**{"frame": 0, "side": "left", **ids})
 
 
 #: a second cheap embodiment for the analysis (an analysis compares ≥ 2): the stick figure under another name
@@ -132,6 +134,8 @@ def test_other_labs_ids_are_404(embedded, lab_a_objects, method, path):
                 assert mine.status_code == 404 and "has no behaviour annotation" in mine.json()["detail"], mine.text
             elif path.endswith("/link"):  # local storage has no direct links: the owner is told where to download
                 assert mine.status_code == 409 and "no direct links" in mine.json()["detail"], mine.text
+            elif "/eyes/" in path:  # the stick has no eyes: the owner is told to run with vision
+                assert mine.status_code == 404 and "no left eye images" in mine.json()["detail"], mine.text
             else:
                 assert mine.status_code == 200, (path, mine.text)
 
