@@ -68,6 +68,41 @@ def _floats(values: np.ndarray | Sequence[float]) -> list[float | None]:
     return out
 
 
+class _FileRecordingErrors:
+    """The file the SDK's writer writes through: a Python file, so that an OS error (a full disk, a file-size
+    limit) keeps its errno. The SDK reports such a failure only as "MCAP error: I/O error"; the sink raises the
+    recorded OSError instead, which the job runner can tell apart from a bug."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = open(path, "wb")  # closed by McapSink.close
+        self.failure: OSError | None = None
+
+    def _guard(self, call: Any, *args: Any) -> Any:
+        try:
+            return call(*args)
+        except OSError as exc:
+            self.failure = self.failure or exc
+            raise
+
+    def write(self, data: bytes) -> int:
+        return self._guard(self._file.write, data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._guard(self._file.seek, offset, whence)
+
+    def flush(self) -> None:
+        self._guard(self._file.flush)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def close(self) -> None:
+        try:
+            self._guard(self._file.close)
+        except OSError:
+            pass  # recorded: McapSink.close raises it
+
+
 class McapSink:
     """Writes one job's streams into an MCAP file (Foxglove SDK: zstd chunks, indexes, statistics)."""
 
@@ -100,8 +135,8 @@ class McapSink:
         self._foxglove = foxglove
         self._context = foxglove.Context()  # one per job: channels and the file never touch the global context
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, profile="", compression_threads=0)
-        self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._context,
-                                          writer_options=options)  # fmt: skip
+        self._file = _FileRecordingErrors(self.path)  # replaces an existing file
+        self._writer = foxglove.open_mcap(self._file, context=self._context, writer_options=options)
         self._channels: dict[str, tuple[str, Any]] = {}
         self.counts: Counter[str] = Counter()
         self._closed = False
@@ -317,7 +352,16 @@ class McapSink:
                 if isinstance(registry, dict) and isinstance(channel, self._foxglove.Channel):
                     registry.pop(channel.id(), None)
                 channel.close()
-            self._writer.close()
+            try:
+                self._writer.close()
+            except Exception as exc:
+                if self._file.failure is not None:
+                    raise self._file.failure from exc
+                raise
+            finally:
+                self._file.close()
+            if self._file.failure is not None:  # a write the SDK did not report failed: the file is incomplete
+                raise self._file.failure
 
     def __enter__(self) -> McapSink:
         return self
