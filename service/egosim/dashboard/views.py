@@ -529,7 +529,7 @@ def save_view(view: JobView, path: Path) -> None:
              "series": [s.meta() for s in view.series.values()]}
     arrays = {"times_s": view.times_s, "input_points": view.input_points, "embodiment_points": view.embodiment_points,
               "flagged": view.flagged, **{f"series.{k}": s.values for k, s in view.series.items()}}
-    tmp = path.with_name(f".{path.name}.{threading.get_ident()}.part")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")  # API processes share the folder
     with open(tmp, "wb") as fh:
         np.savez_compressed(fh, facts=np.array(json.dumps(facts)), **arrays)
     os.replace(tmp, path)
