@@ -4,6 +4,20 @@ from __future__ import annotations
 
 from egosim.plugin import Manifest, Option
 
+#: the retargeter's own options, shared with the icub plugin (the same retargeter under the real robot's limits)
+RETARGET_OPTIONS = (
+    Option("smoothness_weight", 0.05, "pull towards the previous frame's solution (warm start)", unit="1",
+           minimum=0.0, maximum=1e6),
+    Option("posture_weight", 0.01, "pull towards the rest pose (settles joints the data leave free)", unit="1",
+           minimum=0.0, maximum=1e6),
+    Option("position_weight", 3.0, "trunk-normalised position term (0 = bone directions only)", unit="1",
+           minimum=0.0, maximum=1e6),
+    Option("head_weight", 1.0, "head orientation from the directions inside the face (ear and eye lines, ears "
+           "→ eyes)", unit="1", minimum=0.0, exclusive_maximum=1e6),
+    Option("max_iterations", 12, "function evaluations of the least-squares solver per frame", minimum=1,
+           maximum=10_000),
+)  # fmt: skip
+
 MANIFEST = Manifest(
     name="pycub",
     version="0.1.0",
@@ -21,20 +35,11 @@ MANIFEST = Manifest(
         # retargeting
         Option("limit_margin_deg", 2.0, "joints stay this far inside the URDF limits", unit="deg", minimum=0.0,
                exclusive_maximum=10.0),
-        Option("smoothness_weight", 0.05, "pull towards the previous frame's solution (warm start)", unit="1",
-               minimum=0.0, maximum=1e6),
-        Option("posture_weight", 0.01, "pull towards the rest pose (settles joints the data leave free)", unit="1",
-               minimum=0.0, maximum=1e6),
-        Option("position_weight", 3.0, "trunk-normalised position term (0 = bone directions only)", unit="1",
-               minimum=0.0, maximum=1e6),
-        Option("head_weight", 1.0, "head orientation from the directions inside the face (ear and eye lines, ears "
-               "→ eyes)", unit="1", minimum=0.0, exclusive_maximum=1e6),
+        *RETARGET_OPTIONS,
         # on real captures the term cost 39.4 -> 56.8 mm (bvh-mocapbank) and 44.3 -> 60.7 mm (Qualisys), #22
         Option("clearance_weight", 0.0, "forearms keep at least the input's surface gap to the thighs (0 = off, the "
                "default: it costs accuracy on real captures; 20 for touch studies)", unit="1", minimum=0.0,
                exclusive_maximum=1e6),
-        Option("max_iterations", 12, "function evaluations of the least-squares solver per frame", minimum=1,
-               maximum=10_000),
         # replay
         Option("physics_hz", 240.0, "PyBullet time step; substeps per frame = physics_hz / session fps", unit="Hz",
                exclusive_minimum=0.0, maximum=10_000.0),
