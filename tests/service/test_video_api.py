@@ -228,6 +228,9 @@ def test_a_session_not_ready_takes_no_jobs_and_its_pose_job_cancels(server, clip
         assert listed[video_session]["status"] == "processing"
         r = client.post("/api/v1/jobs", json={"session_id": video_session, "embodiment": stick_plugin})
         assert r.status_code == 409 and "still processing" in r.json()["detail"] and pose_job in r.json()["detail"], r.text
+        coding = b"limb,location,onset,offset,behaviour\nLH,5L,0.1,0.6,touch\n"  # its length is not known yet
+        r = client.post(f"/api/v1/sessions/{video_session}/codings", files={"files": ("coding.csv", coding)})
+        assert r.status_code == 409 and "still processing" in r.json()["detail"], r.text
 
         r = client.post(f"/api/v1/jobs/{pose_job}/cancel")
         assert r.status_code == 200 and r.json()["status"] == "cancelled"

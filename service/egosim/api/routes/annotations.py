@@ -57,6 +57,7 @@ _UPLOAD_ERRORS = {
     413: {"model": Problem, "description": "larger than EGOSIM_MAX_UPLOAD_BYTES"},
     415: {"model": Problem, "description": "not a coding format egosim reads"},
     422: {"model": Problem, "description": "the files cannot be read as a coding, or it runs past the session"},
+    409: {"model": Problem, "description": "the session is not ready (uploaded as videos, its pose job has not ended)"},
 }
 
 SourceForm = Annotated[Literal["manual", "reviewed"], Form(description="manual (an expert's coding) or reviewed")]
@@ -179,6 +180,10 @@ def upload_coding(
     min_duration_ms: Annotated[float, Form(ge=0, le=600_000, description="drop shorter touches (0: as coded)")] = 0,
 ) -> CodingOut:
     session = owned_session(db, lab.id, session_id)  # before the files: another lab's session is a 404, not a 422
+    if session.status != "ready":  # uploaded as videos: its length is not known before its pose job ends
+        from egosim.jobs.pose import not_ready_detail
+
+        raise HTTPException(status_code=409, detail=not_ready_detail(db, session))
     if not files:
         raise InputError("upload the coding as one or more multipart fields named `files`")
     if len(files) > MAX_FILES:
