@@ -72,3 +72,21 @@ def bone_length_sd_mm(session: Session) -> float:
 
     spreads = [m.spread for m in bone_measurements(session).values()]
     return float(np.median(spreads)) * 1000 if spreads else float("nan")
+
+
+def assert_fits_as_measured(name: str, embodiment: str, bounds: tuple[float, float, float], out: Path) -> None:
+    """Retarget the first 300 frames of real capture `name` onto `embodiment` (defaults, proprioception, age 24
+    months) and check position MAE (mm), orientation MAE (°) and the mean residual above the fit floor (mm) stay
+    under `bounds`. A missing capture goes through the skip-or-fail helper (a failure in CI)."""
+    from egosim.pipeline import run_retarget
+    from egosim.testing.services import unavailable
+
+    capture = next(c for c in CAPTURES if c.name == name)
+    if not capture.available():
+        unavailable(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
+    session = capture.load().slice(0, 300)
+    report = run_retarget(session, embodiment, out, modalities=["proprioception"], age_months=24.0)
+    position, orientation, above_floor = bounds
+    assert report["mae_position_mm"] < position, report["per_keypoint_mae_mm"]
+    assert report["mae_orientation_deg"] < orientation
+    assert report["fit_floor"]["above_floor_mm"] < above_floor

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 from egosim.pipeline import run_retarget
-from egosim.testing.real_data import CAPTURES
+from egosim.testing.real_data import CAPTURES, assert_fits_as_measured
 from egosim.testing.services import unavailable
 
 #: capture -> (position MAE bound mm, orientation MAE bound °, bound on the mean residual above the fit floor mm);
@@ -27,15 +27,7 @@ BY_NAME = {c.name: c for c in CAPTURES}
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(BOUNDS))
 def test_emfant_fits_real_captures_as_measured(name, tmp_path):
-    capture = BY_NAME[name]
-    if not capture.available():
-        unavailable(f"{capture.path} not found under ../shared/data (set EGOSIM_SHARED)")
-    session = capture.load().slice(0, 300)
-    report = run_retarget(session, "emfant", tmp_path, modalities=["proprioception"], age_months=24.0)
-    position, orientation, above_floor = BOUNDS[name]
-    assert report["mae_position_mm"] < position, report["per_keypoint_mae_mm"]
-    assert report["mae_orientation_deg"] < orientation
-    assert report["fit_floor"]["above_floor_mm"] < above_floor
+    assert_fits_as_measured(name, "emfant", BOUNDS[name], tmp_path)
 
 
 @pytest.mark.slow
